@@ -1,0 +1,127 @@
+"""The ``moo`` command: parses arguments and calls the layers below."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+
+def _set_pairs(pairs, spec):
+    design = spec.default_design()
+    for item in pairs or []:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"error: --set {item!r}: expected NAME=VALUE")
+        if name not in design:
+            raise SystemExit(f"error: --set {name}: unknown design variable; expected one of "
+                             f"{', '.join(design)}")
+        try:
+            design[name] = float(value)
+        except ValueError:
+            raise SystemExit(f"error: --set {name}={value}: expected a number (SI units)") from None
+    return design
+
+
+def _operating_args(p):
+    p.add_argument("--speed", type=float, help="vehicle speed, m/s")
+    p.add_argument("--eccentricity", type=float, help="car-body CG offset, m (forward positive)")
+    p.add_argument("--track-class", type=int, help="track class (two-corner 4-6, fra 1-6)")
+
+
+def _spec(args):
+    from .evaluation import as_spec
+
+    return as_spec(args.problem, args.speed, getattr(args, "eccentricity", None),
+                   getattr(args, "track_class", None))
+
+
+def cmd_evaluate(args):
+    from .evaluation import evaluate
+    from .report_text import evaluation_json, evaluation_table
+
+    spec = _spec(args)
+    design = _set_pairs(args.set, spec)
+    row = evaluate(spec, np.array([[design[n] for n in spec.var_names]])).iloc[0]
+    if args.json:
+        print(json.dumps(evaluation_json(spec, row), indent=2))
+    else:
+        print(evaluation_table(spec, row))
+    return 0
+
+
+def cmd_metrics(args):
+    from .dynamics.metrics import metric_names, metric_unit
+
+    spec = _spec(args)
+    for name in metric_names(spec.vehicle):
+        print(f"{name:34s} {metric_unit(name)}")
+    return 0
+
+
+def cmd_verify(args):
+    from .verification import verify_design
+
+    spec = _spec(args)
+    design = _set_pairs(args.set, spec)
+    table = verify_design(spec, design, samples=args.samples, seed=args.seed)
+    print(table.to_string(index=False, float_format=lambda v: f"{v:.5g}"))
+    return 0
+
+
+def cmd_bench(args):
+    from .bench import run_benchmark
+
+    run_benchmark(args.problem, designs=args.designs, naive_designs=args.naive_designs, seed=args.seed)
+    return 0
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="moo", description="railmoo: multi-objective design of "
+                                "railway vehicle suspensions (spectral ride comfort vs spring stress)")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    e = sub.add_parser("evaluate", help="every metric of one design")
+    e.add_argument("problem", help="problem TOML file")
+    e.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="design variable in SI units (repeatable); unset ones take the baseline")
+    _operating_args(e)
+    e.add_argument("--json", action="store_true", help="print one JSON object")
+    e.set_defaults(func=cmd_evaluate)
+
+    m = sub.add_parser("metrics", help="list the metric names and units of a problem's vehicle")
+    m.add_argument("problem")
+    m.set_defaults(func=cmd_metrics, speed=None)
+
+    v = sub.add_parser("verify", help="time-domain Monte Carlo cross-check of the spectral metrics")
+    v.add_argument("problem")
+    v.add_argument("--set", action="append", metavar="NAME=VALUE")
+    _operating_args(v)
+    v.add_argument("--samples", type=int, default=4, help="track realisations (default 4)")
+    v.add_argument("--seed", type=int, default=1, help="random seed of the phases")
+    v.set_defaults(func=cmd_verify)
+
+    b = sub.add_parser("bench", help="evaluator speed against a naive per-line inverse")
+    b.add_argument("problem", nargs="?", default="problems/younesian2009.toml")
+    b.add_argument("--designs", type=int, default=2000)
+    b.add_argument("--naive-designs", type=int, default=40)
+    b.add_argument("--seed", type=int, default=0)
+    b.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv=None):
+    from .spec import SpecError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except SpecError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

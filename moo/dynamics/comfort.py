@@ -1,0 +1,95 @@
+"""Ride-comfort weightings: ISO 2631-1 W_k / W_d, Sperling B_z, comfort bands, K–S."""
+
+from __future__ import annotations
+
+import numpy as np
+
+# ISO 2631-1 / ISO 8041 band-limiting and weighting parameters (Hz, -).
+_BAND = {"f1": 0.4, "f2": 100.0, "q1": 1.0 / np.sqrt(2.0)}
+_WK = {"f3": 12.5, "f4": 12.5, "q4": 0.63, "f5": 2.37, "q5": 0.91, "f6": 3.35, "q6": 0.91}
+_WD = {"f3": 2.0, "f4": 2.0, "q4": 0.63}
+
+
+def _iso_weighting(f, p):
+    s = 2j * np.pi * np.asarray(f, dtype=float)
+    w1, w2 = 2 * np.pi * _BAND["f1"], 2 * np.pi * _BAND["f2"]
+    q = _BAND["q1"]
+    h_high = s**2 / (s**2 + w1 * s / q + w1**2)
+    h_low = w2**2 / (s**2 + w2 * s / q + w2**2)
+    w3, w4 = 2 * np.pi * p["f3"], 2 * np.pi * p["f4"]
+    h_trans = (1 + s / w3) / (1 + s / (p["q4"] * w4) + s**2 / w4**2)
+    h = h_high * h_low * h_trans
+    if "f5" in p:
+        w5, w6 = 2 * np.pi * p["f5"], 2 * np.pi * p["f6"]
+        h = h * (w5 / w6) ** 2 * (1 + s / (p["q5"] * w5) + s**2 / w5**2) / (
+            1 + s / (p["q6"] * w6) + s**2 / w6**2
+        )
+    return h
+
+
+def wk_response(f):
+    """Complex ISO 2631-1 W_k (vertical) frequency response H_h·H_l·H_t·H_s at f (Hz)."""
+    return _iso_weighting(f, _WK)
+
+
+def wd_response(f):
+    """Complex ISO 2631-1 W_d (horizontal) frequency response at f (Hz)."""
+    return _iso_weighting(f, _WD)
+
+
+def wk_asymptotic(f):
+    """Piecewise (asymptotic) vertical weighting of seed 000, Eq. (32b); an option only."""
+    f = np.asarray(f, dtype=float)
+    return np.select([f < 2.0, f < 4.0, f < 12.5], [0.5, f / 4.0, 1.0], 12.5 / f)
+
+
+WEIGHTINGS = {
+    "wk": lambda f: np.abs(wk_response(f)),
+    "wd": lambda f: np.abs(wd_response(f)),
+    "wk-asymptotic": wk_asymptotic,
+}
+
+
+def sperling_bz(f):
+    """Sperling vertical frequency weighting B_z(f), f in Hz (dimensionless)."""
+    f = np.asarray(f, dtype=float)
+    num = 1.911 * f**2 + (0.25 * f**2) ** 2
+    den = (1 - 0.277 * f**2) ** 2 + (1.563 * f - 0.0368 * f**3) ** 2
+    return 0.588 * np.sqrt(num / den)
+
+
+# ISO 2631-1 Annex C: overlapping ranges (m/s², r.m.s.), lower inclusive.
+COMFORT_BANDS = (
+    (0.0, 0.315, "not uncomfortable"),
+    (0.315, 0.63, "a little uncomfortable"),
+    (0.5, 1.0, "fairly uncomfortable"),
+    (0.8, 1.6, "uncomfortable"),
+    (1.25, 2.5, "very uncomfortable"),
+    (2.0, np.inf, "extremely uncomfortable"),
+)
+
+
+def comfort_band(aw):
+    """ISO 2631-1 Annex C reaction(s) for a weighted r.m.s. acceleration aw (m/s²).
+
+    Every band whose range holds the value is named, joined by " / ".
+    """
+    if not np.isfinite(aw):
+        return "n/a"
+    names = [name for lo, hi, name in COMFORT_BANDS if lo <= aw < hi]
+    return " / ".join(names)
+
+
+def ks_aggregate(values, rho, axis=-1):
+    """Kreisselmeier–Steinhauser aggregate (1/ρ) ln Σ exp(ρ·v), computed overflow-free.
+
+    Parameters
+    ----------
+    values : ndarray
+        Values to aggregate (e.g. a_w at every point, m/s²).
+    rho : float
+        Aggregation parameter, reciprocal units of the values (s²/m for a_w).
+    """
+    v = np.asarray(values, dtype=float)
+    vmax = np.max(v, axis=axis)
+    return vmax + np.log(np.sum(np.exp(rho * (v - np.expand_dims(vmax, axis))), axis=axis)) / rho

@@ -1,0 +1,228 @@
+"""Every metric of DESIGN §6 for a batch of designs, in one vectorized pass.
+
+``evaluate_vehicle`` is the evaluator: vehicle + per-design stage values + operating
+condition → dict of named metric arrays (SI units) and a physical-validity verdict
+with a reason per design.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from .comfort import WEIGHTINGS, ks_aggregate, sperling_bz
+from .grid import base_panel_edges, pole_aware_grid
+from .response import frequency_response
+from .springs import shear_stress_per_force
+from .vehicle import assemble, static_state
+
+TAU_KINDS = ("tau_static", "tau_dyn", "tau_rms_total", "tau_peak")
+
+
+def coil_stages(vehicle):
+    return [s.name for s in vehicle.stages if s.coil is not None]
+
+
+def metric_names(vehicle):
+    """Names of every metric the evaluator returns for this vehicle, in table order."""
+    names = []
+    for kind in ("a_rms", "aw", "wz"):
+        names += [f"{kind}@{p}" for p in vehicle.points]
+    names += ["aw_max", "aw_ks"]
+    coils = coil_stages(vehicle)
+    for kind in TAU_KINDS:
+        names += [f"{kind}_max@{s}" for s in coils] + [f"{kind}_max"]
+    names += [f"travel_rms@{s.name}" for s in vehicle.stages]
+    names += ["unloading_max"] + [f"unloading@{c.name}" for c in vehicle.contacts]
+    names += [f"spring_index@{s}" for s in coils] + [f"static_deflection@{s.name}" for s in vehicle.stages]
+    names += [f"spring_rate@{s.name}" for s in vehicle.stages]
+    for e in vehicle.elements:
+        if e.stage in coils:
+            names += [f"{kind}@{e.name}" for kind in TAU_KINDS]
+        names.append(f"travel_rms@{e.name}")
+    return names
+
+
+UNITS = {"a_rms": "m/s²", "aw": "m/s²", "aw_max": "m/s²", "aw_ks": "m/s²", "wz": "-",
+         "tau": "Pa", "travel_rms": "m", "unloading": "-", "spring_index": "-",
+         "static_deflection": "m", "spring_rate": "N/m"}
+
+
+def metric_unit(name):
+    """SI unit of a metric, from its name."""
+    base = name.split("@")[0]
+    if base.startswith("tau"):
+        return "Pa"
+    return UNITS.get(base, UNITS.get(base.removesuffix("_max"), "-"))
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Analysis settings: band (Hz), grid resolution, stress factor, K–S ρ (s²/m), weighting."""
+
+    band: tuple = (0.5, 80.0)
+    resolution: float = 1.0
+    stress_factor: str = "wahl"
+    ks_rho: float = 200.0
+    weighting: str = "wk"
+
+    def grid(self, speed, wheelbase_span):
+        """The default pole-aware frequency grid, as a function of the poles.
+
+        ``resolution`` scales it: 2 halves every panel and doubles the lines per pole.
+        Panels are at most 0.1·f wide (÷ resolution) and, where the inputs are delayed,
+        at most 1.5·v/span Hz: a panel then spans 1.5 periods of the delay ripple.
+        """
+        r = self.resolution
+        cap = 1.5 * speed / wheelbase_span / r if wheelbase_span > 0 else None
+        edges = base_panel_edges(self.band, 0.1 / r, cap)
+        return functools.partial(pole_aware_grid, self.band, base_edges=edges,
+                                 edges_per_pole=max(3, round(4 * r)), refined_poles=4 if r < 2 else 6,
+                                 order=4, reach=6.0)
+
+
+def evaluate_vehicle(vehicle, values, speed, eccentricity, spectrum, settings=Settings(),
+                     grid=None, chunk=64):
+    """Evaluate every metric for a batch of designs.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    values : dict
+        Per-design stage values (:func:`moo.dynamics.vehicle.stage_values`), arrays (n,).
+    speed : float
+        m/s.
+    eccentricity : float
+        Car-body CG offset, m.
+    spectrum : TrackSpectrum
+    settings : Settings
+    grid : FrequencyGrid or callable, optional
+        Overrides the pole-aware grid of :meth:`Settings.grid`.
+    chunk : int
+        Designs per batched pass (bounds memory: about chunk × lines × 1 kB).
+
+    Returns
+    -------
+    metrics : dict[str, ndarray]
+        Every metric of :func:`metric_names`, (n,) each, SI units.
+    valid : ndarray (n,), bool
+        Asymptotically stable, non-singular and every metric finite.
+    reason : list[str]
+        Empty where valid, else the cause.
+    """
+    n = len(next(iter(values.values()))["damping"])
+    if grid is None:
+        xs = [c.at.x for c in vehicle.contacts]
+        grid = settings.grid(speed, (max(xs) - min(xs)) if vehicle.delays else 0.0)
+    parts = [
+        _evaluate_chunk(vehicle, {s: {k: a[i:i + chunk] for k, a in v.items()} for s, v in values.items()},
+                        speed, eccentricity, spectrum, settings, grid)
+        for i in range(0, n, chunk)
+    ]
+    metrics = {k: np.concatenate([p[0][k] for p in parts]) for k in parts[0][0]}
+    valid = np.concatenate([p[1] for p in parts])
+    reason = [r for p in parts for r in p[2]]
+    return metrics, valid, reason
+
+
+def _evaluate_chunk(vehicle, values, speed, eccentricity, spectrum, settings, grid):
+    asm = assemble(vehicle, values, speed, eccentricity)
+    n = asm.K.shape[0]
+    n_pts, n_el, n_ct = len(asm.point_rows), len(asm.element_rows), len(asm.contact_rows)
+    reason = [""] * n
+
+    outputs = np.vstack([asm.point_rows, asm.element_rows, asm.contact_rows])
+    feed = np.zeros((len(outputs), n_ct))
+    feed[n_pts + n_el:] = -np.eye(n_ct)  # contact deflection z_w − r_i
+    with np.errstate(all="ignore"):
+        H, lam, grid = frequency_response(asm.M, asm.C, asm.K, asm.inputs, asm.delays, outputs, feed, grid)
+        nf = np.shape(grid.f)[-1]
+        P = (H.real**2 + H.imag**2) * np.broadcast_to(grid.map(lambda f: spectrum.temporal_psd_hz(f, speed)) * grid.w, (n, nf))[:, None, :]
+        # Body-point acceleration PSD weightings: unweighted, comfort (W_k), Sperling (B_z).
+        weights = np.broadcast_to(grid.map(lambda f: _body_weights(f, settings.weighting)), (n, 3, nf))
+        body = np.einsum("npf,nwf->npw", P[:, :n_pts], weights)
+        a_rms = np.sqrt(body[:, :, 0])
+        aw = np.sqrt(body[:, :, 1])
+        wz = (2.0 * body[:, :, 2]) ** 0.15
+        travel = np.sqrt(P[:, n_pts:n_pts + n_el].sum(axis=-1))
+        sigma_dP = asm.contact_stiffness * np.sqrt(P[:, n_pts + n_el:].sum(axis=-1))
+
+    static_force, contact_load, singular = _static(asm)
+    m = {}
+    for kind, arr in (("a_rms", a_rms), ("aw", aw), ("wz", wz)):
+        for j, p in enumerate(vehicle.points):
+            m[f"{kind}@{p}"] = arr[:, j]
+    m["aw_max"] = aw.max(axis=1)
+    m["aw_ks"] = ks_aggregate(aw, settings.ks_rho, axis=1)
+
+    stage_of = [e.stage for e in vehicle.elements]
+    coils = coil_stages(vehicle)
+    tau = {kind: {} for kind in TAU_KINDS}
+    for j, e in enumerate(vehicle.elements):
+        m[f"travel_rms@{e.name}"] = travel[:, j]
+        if e.stage not in coils:
+            continue
+        v, st = values[e.stage], vehicle.stage(e.stage)
+        s = shear_stress_per_force(v["d"], v["D"], settings.stress_factor)
+        ts = s * np.abs(static_force[:, j]) / st.springs
+        td = s * v["spring_rate"] * travel[:, j]
+        for kind, val in zip(TAU_KINDS, (ts, td, np.hypot(ts, td), ts + 3.0 * td)):
+            tau[kind][e.name] = val
+            m[f"{kind}@{e.name}"] = val
+    for kind in TAU_KINDS:
+        for s in coils:
+            m[f"{kind}_max@{s}"] = np.max([tau[kind][e.name] for e in vehicle.elements if e.stage == s], axis=0)
+        m[f"{kind}_max"] = np.max([m[f"{kind}_max@{s}"] for s in coils], axis=0)
+    for st in vehicle.stages:
+        cols = [j for j, s in enumerate(stage_of) if s == st.name]
+        m[f"travel_rms@{st.name}"] = travel[:, cols].max(axis=1)
+        per_spring = np.abs(static_force[:, cols]).max(axis=1) / st.springs
+        m[f"static_deflection@{st.name}"] = per_spring / values[st.name]["spring_rate"]
+        m[f"spring_rate@{st.name}"] = np.array(values[st.name]["spring_rate"], dtype=float)
+        if st.name in coils:
+            m[f"spring_index@{st.name}"] = values[st.name]["D"] / values[st.name]["d"]
+    with np.errstate(all="ignore"):
+        unloading = 3.0 * sigma_dP / contact_load
+    for j, c in enumerate(vehicle.contacts):
+        m[f"unloading@{c.name}"] = unloading[:, j]
+    m["unloading_max"] = unloading.max(axis=1)
+
+    valid = np.ones(n, dtype=bool)
+    growth = np.where(np.isfinite(lam.real), lam.real, np.inf).max(axis=1)
+    for i in range(n):
+        if singular[i]:
+            valid[i], reason[i] = False, "singular stiffness matrix (no static equilibrium)"
+        elif not growth[i] < 0:
+            valid[i], reason[i] = False, f"unstable: pole at {growth[i]:+.3g} rad/s"
+    finite = np.all([np.isfinite(a) for a in m.values()], axis=0)
+    for i in np.flatnonzero(valid & ~finite):
+        bad = next(k for k, a in m.items() if not np.isfinite(a[i]))
+        valid[i], reason[i] = False, f"non-finite metric {bad}"
+    return m, valid, reason
+
+
+def _body_weights(f, weighting):
+    """(…, 3, n_f): ω⁴, ω⁴|W|² and ω⁴(100·B_z)² for displacement → acceleration PSDs."""
+    w4 = (2 * np.pi * f) ** 4
+    return np.stack([w4, w4 * WEIGHTINGS[weighting](f) ** 2, w4 * (100.0 * sperling_bz(f)) ** 2], axis=-2)
+
+
+def _static(asm):
+    """Static element forces and contact loads; designs with singular K flagged."""
+    n = asm.K.shape[0]
+    singular = np.zeros(n, dtype=bool)
+    try:
+        force, load = static_state(asm)
+    except np.linalg.LinAlgError:
+        force = np.full((n, len(asm.element_rows)), np.nan)
+        load = np.full((n, len(asm.contact_rows)), np.nan)
+        for i in range(n):
+            one = type(asm)(**{**asm.__dict__, "K": asm.K[i:i + 1], "element_stiffness": asm.element_stiffness[i:i + 1]})
+            try:
+                f1, l1 = static_state(one)
+                force[i], load[i] = f1[0], l1[0]
+            except np.linalg.LinAlgError:
+                singular[i] = True
+    return force, load, singular

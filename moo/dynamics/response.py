@@ -1,0 +1,129 @@
+"""Batched frequency response by the pseudo-excitation method, in pole–residue form.
+
+For M q̈ + C q̇ + K q = Σ_i b_i r(t − τ_i), the pseudo-response of an output
+y = Cᵀq + D·r to r̃ = e^{−iωτ_i}·√S is ỹ(ω) = H(ω)·√S with
+
+    H_o(ω) = Σ_k (C_y V)_{ok} / (iω − λ_k) · Σ_i (V⁻¹ B)_{ki} e^{−iωτ_i} + Σ_i D_{oi} e^{−iωτ_i},
+
+λ_k, V the eigenvalues and eigenvectors of the first-order state matrix. One batched
+eigendecomposition per design replaces a linear solve per design and frequency line.
+Designs whose eigenvector matrix is too ill-conditioned for the modal form (near
+repeated, defective poles) are solved directly, line by line.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# cond₁(V) above which the modal form loses digits; such designs are solved directly.
+MODAL_CONDITION_LIMIT = 1e8
+
+
+def state_matrices(M, C, K, inputs):
+    """First-order form x = [q, q̇]: A (n, 2m, 2m) and B (2m, n_in) per unit rail input."""
+    n, m = K.shape[0], K.shape[1]
+    Minv = np.linalg.inv(M)
+    A = np.zeros((n, 2 * m, 2 * m))
+    A[:, :m, m:] = np.eye(m)
+    A[:, m:, :m] = -Minv @ K
+    A[:, m:, m:] = -Minv @ C
+    B = np.zeros((2 * m, inputs.shape[1]))
+    B[m:] = Minv @ inputs
+    return A, B
+
+
+def poles(A):
+    """Eigenvalues of every design's state matrix (n, 2m), rad/s."""
+    return np.linalg.eigvals(A)
+
+
+def modal_form(A):
+    """Poles λ (n, 2m), eigenvectors V and their inverse W, and where the modal form is
+    well-conditioned enough to use (cond₁(V) < MODAL_CONDITION_LIMIT, all finite)."""
+    lam, V = np.linalg.eig(A)
+    ok = np.all(np.isfinite(lam), axis=1) & np.all(np.isfinite(V), axis=(1, 2))
+    W = np.full_like(V, np.nan)
+    for j in ([np.flatnonzero(ok)] if ok.any() else []):
+        try:
+            W[j] = np.linalg.inv(V[j])
+        except np.linalg.LinAlgError:  # one singular V: invert one by one
+            for i in j:
+                try:
+                    W[i] = np.linalg.inv(V[i])
+                except np.linalg.LinAlgError:
+                    ok[i] = False
+    cond = np.abs(V).sum(axis=1).max(axis=1) * np.abs(W).sum(axis=1).max(axis=1)
+    return lam, V, W, ok & (cond < MODAL_CONDITION_LIMIT)
+
+
+def frequency_response(M, C, K, inputs, delays, outputs, feedthrough, grid):
+    """Transfer functions from the (delayed) rail irregularity to every output.
+
+    Parameters
+    ----------
+    M : ndarray (m, m)
+        Mass matrix, kg and kg·m².
+    C, K : ndarray (n, m, m)
+        Damping (N·s/m) and stiffness (N/m) matrices of n designs.
+    inputs : ndarray (m, n_in)
+        Force on the DOFs per metre of rail displacement under each contact.
+    delays : ndarray (n_in,)
+        Input delays τ_i, s.
+    outputs : ndarray (n_out, m)
+        Output rows: y = outputs @ q.
+    feedthrough : ndarray (n_out, n_in)
+        Direct term: y += feedthrough @ r.
+    grid : FrequencyGrid or callable
+        Frequency lines (Hz), shared (n_f,) or per design (n, n_f); or a function of
+        the poles (n, 2m) returning one.
+
+    Returns
+    -------
+    H : ndarray (n, n_out, n_f), complex
+        Output per unit √S of the irregularity (output units per metre).
+    lam : ndarray (n, 2m), complex
+        Poles, rad/s.
+    grid : FrequencyGrid
+        The lines used.
+    """
+    A, B = state_matrices(M, C, K, inputs)
+    m, n = M.shape[0], len(A)
+    lam, V, W, modal = modal_form(A)
+    if callable(grid):
+        grid = grid(lam)
+    omega = np.broadcast_to(2 * np.pi * np.asarray(grid.f, dtype=float), (n, np.shape(grid.f)[-1]))
+    E = grid.map(lambda f: np.exp(-2j * np.pi * delays[:, None] * f[..., None, :]))  # (…, n_in, n_f)
+    E = np.broadcast_to(E, (n,) + E.shape[-2:])
+    H = np.empty((n, outputs.shape[0], omega.shape[1]), dtype=complex)
+    every = slice(None) if modal.all() else modal
+    if modal.any():
+        CV = outputs @ V[every, :m, :]  # (nm, n_out, 2m)
+        WB = W[every] @ B  # (nm, 2m, n_in)
+        G = WB @ E[every]
+        np.divide(G, np.subtract(1j * omega[every, None, :], lam[every][:, :, None]), out=G)
+        H[every] = CV @ G
+    if not modal.all():
+        d = ~modal
+        H[d] = direct_response(M, C[d], K[d], inputs, E[d], outputs, omega[d])
+    rows, cols = np.nonzero(feedthrough)
+    for r, c in zip(rows, cols):  # a few direct terms (contact deflection z_w − r_i)
+        H[:, r, :] += feedthrough[r, c] * E[:, c, :]
+    return H, lam, grid
+
+
+def direct_response(M, C, K, inputs, E, outputs, omega):
+    """Reference route: solve Z(ω) ũ = B e^{−iωτ} line by line.
+
+    Shapes: C, K (n, m, m); E (n, n_in, n_f); omega (n, n_f). Returns (n, n_out, n_f).
+    """
+    w = omega[:, :, None, None]
+    Z = K[:, None] - w**2 * M + 1j * w * C[:, None]
+    F = np.swapaxes(inputs @ E, 1, 2)[..., None]  # (n, n_f, m, 1)
+    u = np.full(F.shape[:-1], np.nan, dtype=complex)
+    with np.errstate(all="ignore"):
+        for j in range(len(Z)):
+            try:
+                u[j] = np.linalg.solve(Z[j], F[j])[..., 0]
+            except np.linalg.LinAlgError:
+                pass  # singular: NaN responses make the design infeasible upstream
+    return np.einsum("om,nfm->nof", outputs, u)

@@ -1,0 +1,245 @@
+"""Vehicle description (bodies, suspension stages, elements, contacts) and its assembly.
+
+A vehicle is data. One assembler turns any vehicle into the matrices of
+M q̈ + C q̇ + K q = Σ_i b_i r_i(t), batched over designs: the mass matrix is shared,
+stiffness and damping are (n_designs, n_dof, n_dof). Body DOFs are ``z`` (bounce, m),
+``theta`` (pitch, rad) and ``phi`` (roll, rad); the vertical displacement of a point
+(x, y) of a body is z + (x − x_cg)·θ + y·φ.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .springs import coil_rate
+
+DOFS = ("z", "theta", "phi")
+
+
+@dataclass(frozen=True)
+class Body:
+    """A rigid body. Mass in kg, inertias about the CG in kg·m², x_cg in m."""
+
+    name: str
+    mass: float
+    dofs: tuple[str, ...] = ("z",)
+    x_cg: float = 0.0
+    pitch_inertia: float = 0.0
+    roll_inertia: float = 0.0
+    eccentric: bool = False  # the operating eccentricity moves this body's CG
+
+
+@dataclass(frozen=True)
+class Attachment:
+    """A point of a body: x forward, y lateral (m), from the car body's geometric centre."""
+
+    body: str
+    x: float
+    y: float = 0.0
+
+
+@dataclass(frozen=True)
+class Coil:
+    """Helical coil spring geometry (m) and material (Pa)."""
+
+    wire_diameter: float
+    coil_diameter: float = 0.2
+    active_coils: float = 10.0
+    shear_modulus: float = 80e9
+
+
+@dataclass(frozen=True)
+class Stage:
+    """A suspension stage: every element of it has ``springs`` springs in parallel and one
+    damper of rate ``damping`` (N·s/m). Springs are coils, or given by ``stiffness``
+    (N/m per spring) when ``coil`` is None."""
+
+    name: str
+    springs: int
+    damping: float
+    coil: Coil | None = None
+    stiffness: float | None = None
+
+
+@dataclass(frozen=True)
+class Element:
+    """A spring–damper pair of a stage between two body points; δ = z_upper − z_lower."""
+
+    name: str
+    stage: str
+    upper: Attachment
+    lower: Attachment
+
+
+@dataclass(frozen=True)
+class Contact:
+    """Wheel–rail contact of a wheelset: linear stiffness k_H (N/m) to the rail."""
+
+    name: str
+    at: Attachment
+    stiffness: float
+    rail: str = "both"
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """A linear vertical-plane vehicle model."""
+
+    name: str
+    bodies: tuple[Body, ...]
+    stages: tuple[Stage, ...]
+    elements: tuple[Element, ...]
+    contacts: tuple[Contact, ...]
+    points: dict[str, Attachment] = field(default_factory=dict)
+    gravity: float = 9.81
+    delays: bool = True
+
+    def stage(self, name):
+        return next(s for s in self.stages if s.name == name)
+
+    def body(self, name):
+        return next(b for b in self.bodies if b.name == name)
+
+    def eccentricity_span(self):
+        """(min x, max x) of the element points that carry the eccentric body, m."""
+        xs = [p.x for e in self.elements for p in (e.upper, e.lower)
+              if self.body(p.body).eccentric]
+        return (min(xs), max(xs)) if xs else (-np.inf, np.inf)
+
+
+STAGE_PARAMETERS = ("damping", "stiffness", "coil.d", "coil.D", "coil.n_active", "coil.G")
+
+
+def stage_values(vehicle, overrides, n):
+    """Per-design stage parameters, defaults from the vehicle, overridden by arrays.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    overrides : dict[str, array_like]
+        ``"<stage>.<parameter>"`` → values (n,), parameter one of STAGE_PARAMETERS.
+    n : int
+        Number of designs.
+
+    Returns
+    -------
+    dict[str, dict[str, ndarray]]
+        stage → {"damping", "element_stiffness", "spring_rate", and for coil stages
+        "d", "D", "n_active", "G"}, each an (n,) array in SI units.
+    """
+    out = {}
+    for st in vehicle.stages:
+        def val(key, default):
+            return np.broadcast_to(np.asarray(overrides.get(f"{st.name}.{key}", default),
+                                              dtype=float), (n,))
+        v = {"damping": val("damping", st.damping)}
+        if st.coil is not None:
+            v.update(d=val("coil.d", st.coil.wire_diameter), D=val("coil.D", st.coil.coil_diameter),
+                     n_active=val("coil.n_active", st.coil.active_coils),
+                     G=val("coil.G", st.coil.shear_modulus))
+            v["spring_rate"] = coil_rate(v["d"], v["D"], v["n_active"], v["G"])
+        else:
+            v["spring_rate"] = val("stiffness", st.stiffness)
+        v["element_stiffness"] = st.springs * v["spring_rate"]
+        out[st.name] = v
+    return out
+
+
+@dataclass
+class Assembly:
+    """Matrices of one vehicle at one operating condition, batched over designs.
+
+    Shapes: M (n_dof, n_dof); K, C (n, n_dof, n_dof); inputs (n_dof, n_in) force on the
+    DOFs per metre of rail displacement under each contact; delays (n_in,) s;
+    point_rows (n_pts, n_dof); element_rows (n_el, n_dof); contact_rows (n_in, n_dof);
+    gravity_load (n_dof,) N.
+    """
+
+    dof_names: list[str]
+    M: np.ndarray
+    K: np.ndarray
+    C: np.ndarray
+    inputs: np.ndarray
+    delays: np.ndarray
+    point_rows: np.ndarray
+    element_rows: np.ndarray
+    contact_rows: np.ndarray
+    contact_stiffness: np.ndarray
+    gravity_load: np.ndarray
+    element_stiffness: np.ndarray  # (n, n_el) N/m
+
+
+def assemble(vehicle, values, speed, eccentricity=0.0):
+    """Assemble M, C, K, delayed inputs and output maps for every design.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    values : dict
+        Output of :func:`stage_values`.
+    speed : float
+        Vehicle speed, m/s (sets the input delays τ_i = (x_1 − x_i)/v).
+    eccentricity : float
+        Longitudinal shift of the eccentric body's CG, m.
+    """
+    index = {}
+    for b in vehicle.bodies:
+        for d in b.dofs:
+            index[(b.name, d)] = len(index)
+    n_dof = len(index)
+    x_cg = {b.name: b.x_cg + (eccentricity if b.eccentric else 0.0) for b in vehicle.bodies}
+
+    def row(p):
+        r = np.zeros(n_dof)
+        lever = {"z": 1.0, "theta": p.x - x_cg[p.body], "phi": p.y}
+        for d in vehicle.body(p.body).dofs:
+            r[index[(p.body, d)]] = lever[d]
+        return r
+
+    M = np.zeros((n_dof, n_dof))
+    gravity_load = np.zeros(n_dof)
+    inertia = {"z": "mass", "theta": "pitch_inertia", "phi": "roll_inertia"}
+    for b in vehicle.bodies:
+        for d in b.dofs:
+            M[index[(b.name, d)], index[(b.name, d)]] = getattr(b, inertia[d])
+        gravity_load[index[(b.name, "z")]] = -b.mass * vehicle.gravity
+
+    element_rows = np.array([row(e.upper) - row(e.lower) for e in vehicle.elements])
+    contact_rows = np.array([row(c.at) for c in vehicle.contacts])
+    k_h = np.array([c.stiffness for c in vehicle.contacts])
+    point_rows = np.array([row(p) for p in vehicle.points.values()]).reshape(-1, n_dof)
+
+    n = len(next(iter(values.values()))["damping"])
+    k_el = np.stack([values[e.stage]["element_stiffness"] for e in vehicle.elements], axis=1)
+    c_el = np.stack([values[e.stage]["damping"] for e in vehicle.elements], axis=1)
+    outer = element_rows[:, :, None] * element_rows[:, None, :]
+    K = np.einsum("ne,eij->nij", k_el, outer) + (contact_rows.T * k_h) @ contact_rows
+    C = np.einsum("ne,eij->nij", c_el, outer)
+
+    x_contact = np.array([c.at.x for c in vehicle.contacts])
+    delays = (x_contact.max() - x_contact) / speed if vehicle.delays else np.zeros(len(x_contact))
+    return Assembly(
+        dof_names=[f"{b}.{d}" for (b, d) in index],
+        M=M, K=K, C=C, inputs=contact_rows.T * k_h, delays=delays,
+        point_rows=point_rows, element_rows=element_rows, contact_rows=contact_rows,
+        contact_stiffness=k_h, gravity_load=gravity_load, element_stiffness=k_el.reshape(n, -1),
+    )
+
+
+def static_state(asm):
+    """Static equilibrium under gravity for every design.
+
+    Returns
+    -------
+    element_force : ndarray (n, n_el)
+        Static element force k·δ, N (negative: compression).
+    contact_load : ndarray (n, n_in)
+        Static wheel–rail load of each contact, N (positive: compression).
+    """
+    n = asm.K.shape[0]
+    q = np.linalg.solve(asm.K, np.broadcast_to(asm.gravity_load, (n, len(asm.gravity_load)))[..., None])[..., 0]
+    element_force = asm.element_stiffness * (q @ asm.element_rows.T)
+    contact_load = -asm.contact_stiffness * (q @ asm.contact_rows.T)
+    return element_force, contact_load

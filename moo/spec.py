@@ -1,0 +1,435 @@
+"""TOML vehicle and problem files → validated, typed objects.
+
+Every error names the file, the dotted key and what was expected; nothing is evaluated
+from an invalid file.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from .dynamics.springs import STRESS_FACTORS
+from .dynamics.track import track_spectrum
+from .dynamics.vehicle import (DOFS, STAGE_PARAMETERS, Attachment, Body, Coil, Contact,
+                               Element, Stage, Vehicle)
+from .dynamics.comfort import WEIGHTINGS
+from .dynamics.metrics import Settings, metric_names
+
+
+class SpecError(ValueError):
+    """An invalid vehicle or problem file: ``file: key: what was expected``."""
+
+    def __init__(self, file, key, message):
+        self.file, self.key = str(file), key
+        super().__init__(f"{file}: {key}: {message}" if key else f"{file}: {message}")
+
+
+class _Table:
+    """A TOML table being read: tracks its file and dotted path, and the keys used."""
+
+    def __init__(self, data, file, path=""):
+        self.data, self.file, self.path, self.used = data, file, path, set()
+
+    def key(self, k):
+        return f"{self.path}.{k}" if self.path else k
+
+    def error(self, k, message):
+        return SpecError(self.file, self.key(k) if k else self.path, message)
+
+    def has(self, k):
+        return k in self.data
+
+    def raw(self, k, default=None, required=False):
+        self.used.add(k)
+        if k not in self.data:
+            if required:
+                raise self.error(k, "missing value")
+            return default
+        return self.data[k]
+
+    def number(self, k, default=None, required=False, positive=False, unit=""):
+        v = self.raw(k, default, required)
+        if v is None:
+            return None
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise self.error(k, f"expected a finite number{' in ' + unit if unit else ''}, got {v!r}")
+        if positive and v <= 0:
+            raise self.error(k, f"must be > 0{' ' + unit if unit else ''}, got {v!r}")
+        return float(v)
+
+    def string(self, k, default=None, required=False, choices=None):
+        v = self.raw(k, default, required)
+        if v is None:
+            return None
+        if not isinstance(v, str):
+            raise self.error(k, f"expected a string, got {v!r}")
+        if choices is not None and v not in choices:
+            raise self.error(k, f"unknown value {v!r}; expected one of {', '.join(map(repr, choices))}")
+        return v
+
+    def boolean(self, k, default=None):
+        v = self.raw(k, default)
+        if not isinstance(v, bool):
+            raise self.error(k, f"expected true or false, got {v!r}")
+        return v
+
+    def table(self, k, required=False):
+        v = self.raw(k, None, required)
+        if v is None:
+            return None
+        if not isinstance(v, dict):
+            raise self.error(k, f"expected a table, got {v!r}")
+        return _Table(v, self.file, self.key(k))
+
+    def tables(self, k, required=False):
+        v = self.raw(k, None, required)
+        if v is None:
+            return []
+        if not isinstance(v, list) or not all(isinstance(t, dict) for t in v):
+            raise self.error(k, "expected an array of tables ([[...]])")
+        return [_Table(t, self.file, f"{self.key(k)}[{i}]") for i, t in enumerate(v)]
+
+    def done(self):
+        unknown = sorted(set(self.data) - self.used)
+        if unknown:
+            raise self.error(unknown[0], f"unknown key; expected one of {', '.join(sorted(self.used))}")
+
+
+def _read_toml(path):
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise SpecError(path, "", "file not found") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(path, "", f"not valid TOML: {exc}") from None
+
+
+# ---------------------------------------------------------------- vehicle files
+
+def _attachment(t, names):
+    body = t.string("body", required=True)
+    if body not in names:
+        raise t.error("body", f"unknown body {body!r}; the vehicle has {', '.join(names)}")
+    a = Attachment(body, t.number("x", required=True, unit="m"), t.number("y", 0.0, unit="m"))
+    t.done()
+    return a
+
+
+def vehicle_from_dict(data, file="<vehicle>"):
+    """Validate a parsed vehicle TOML document and build a :class:`Vehicle`."""
+    root = _Table(data, file)
+    name = root.string("name", required=True)
+    root.string("description", "")
+    gravity = root.number("gravity", 9.81, positive=True, unit="m/s²")
+    delays = root.boolean("delays", True)
+
+    bodies = []
+    for t in root.tables("bodies", required=True):
+        dofs = t.raw("dofs", ["z"])
+        if not isinstance(dofs, list) or "z" not in dofs or any(d not in DOFS for d in dofs) \
+                or len(set(dofs)) != len(dofs):
+            raise t.error("dofs", f"expected distinct DOFs from {list(DOFS)} including 'z', got {dofs!r}")
+        b = Body(name=t.string("name", required=True), mass=t.number("mass", required=True, positive=True, unit="kg"),
+                 dofs=tuple(dofs), x_cg=t.number("x_cg", 0.0, unit="m"),
+                 pitch_inertia=t.number("pitch_inertia", required="theta" in dofs, positive=True, unit="kg·m²") or 0.0,
+                 roll_inertia=t.number("roll_inertia", required="phi" in dofs, positive=True, unit="kg·m²") or 0.0,
+                 eccentric=t.boolean("eccentric", False))
+        t.done()
+        bodies.append(b)
+    names = [b.name for b in bodies]
+    if len(set(names)) != len(names):
+        raise root.error("bodies", f"body names must be unique, got {names}")
+    if sum(b.eccentric for b in bodies) > 1:
+        raise root.error("bodies", "at most one body may be 'eccentric = true'")
+
+    stages = []
+    st_root = root.table("stages", required=True)
+    for sname in list(st_root.data):
+        t = st_root.table(sname)
+        coil_t = t.table("coil")
+        coil = None
+        if coil_t is not None:
+            coil = Coil(wire_diameter=coil_t.number("d", required=True, positive=True, unit="m"),
+                        coil_diameter=coil_t.number("D", 0.2, positive=True, unit="m"),
+                        active_coils=coil_t.number("n_active", 10.0, positive=True),
+                        shear_modulus=coil_t.number("G", 80e9, positive=True, unit="Pa"))
+            coil_t.done()
+            if coil.wire_diameter >= coil.coil_diameter:
+                raise coil_t.error("d", f"wire diameter {coil.wire_diameter:g} m is not smaller than "
+                                        f"the coil diameter {coil.coil_diameter:g} m")
+        stiffness = t.number("stiffness", None, positive=True, unit="N/m")
+        if (coil is None) == (stiffness is None):
+            raise t.error("", "give exactly one of 'coil = {...}' or 'stiffness = k' (N/m per spring)")
+        springs = t.number("springs", 1, positive=True)
+        if springs != int(springs):
+            raise t.error("springs", f"expected a whole number of springs, got {springs!r}")
+        stages.append(Stage(sname, int(springs), t.number("damping", required=True, positive=True, unit="N·s/m"),
+                            coil, stiffness))
+        t.done()
+    stage_names = [s.name for s in stages]
+
+    elements = []
+    for t in root.tables("elements", required=True):
+        st = t.string("stage", required=True)
+        if st not in stage_names:
+            raise t.error("stage", f"unknown stage {st!r}; the vehicle has {', '.join(stage_names)}")
+        e = Element(t.string("name", required=True), st, _attachment(t.table("upper", required=True), names),
+                    _attachment(t.table("lower", required=True), names))
+        t.done()
+        if e.upper.body == e.lower.body:
+            raise t.error("lower", f"an element must join two different bodies, got {e.upper.body!r} twice")
+        elements.append(e)
+
+    contacts = []
+    for t in root.tables("contacts", required=True):
+        c = Contact(t.string("name", required=True), _attachment(t.table("at", required=True), names),
+                    t.number("stiffness", required=True, positive=True, unit="N/m"),
+                    t.string("rail", "both", choices=("both",)))
+        t.done()
+        contacts.append(c)
+
+    points = {}
+    pt = root.table("points", required=True)
+    for pname in list(pt.data):
+        points[pname] = _attachment(pt.table(pname), names)
+    pt.done()
+    if not points:
+        raise root.error("points", "at least one evaluation point is needed")
+    root.done()
+    for label, items in (("elements", elements), ("contacts", contacts)):
+        ns = [i.name for i in items]
+        if len(set(ns)) != len(ns):
+            raise root.error(label, f"names must be unique, got {ns}")
+    return Vehicle(name, tuple(bodies), tuple(stages), tuple(elements), tuple(contacts), points,
+                   gravity, delays)
+
+
+def load_vehicle(path):
+    """Read and validate a vehicle TOML file."""
+    return vehicle_from_dict(_read_toml(path), path)
+
+
+# ---------------------------------------------------------------- problem files
+
+@dataclass(frozen=True)
+class Variable:
+    """A design variable: a stage parameter path with bounds and unit."""
+
+    name: str
+    path: str
+    lower: float
+    upper: float
+    unit: str = ""
+    log: bool = False  # sample/scale logarithmically (dampings)
+
+
+@dataclass(frozen=True)
+class Constraint:
+    metric: str
+    max: float | None = None
+    min: float | None = None
+
+
+@dataclass(frozen=True)
+class Operating:
+    """Operating condition: speed (m/s), eccentricity (m), track spectrum settings."""
+
+    speed: float
+    eccentricity: float
+    track_model: str
+    track_class: int | None
+    track_preset: str | None
+
+    def spectrum(self):
+        return track_spectrum(self.track_model, self.track_class, self.track_preset)
+
+
+@dataclass(frozen=True)
+class ProblemSpec:
+    """A validated design problem."""
+
+    name: str
+    file: str
+    vehicle: Vehicle
+    vehicle_file: str
+    operating: Operating
+    analysis: Settings
+    variables: tuple[Variable, ...]
+    objectives: tuple[str, ...]
+    constraints: tuple[Constraint, ...]
+    baseline: dict = field(default_factory=dict)
+    description: str = ""
+    raw: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def var_names(self):
+        return [v.name for v in self.variables]
+
+    def default_design(self):
+        """Baseline values, else the midpoint of the bounds, per variable."""
+        return {v.name: self.baseline.get(v.name, 0.5 * (v.lower + v.upper)) for v in self.variables}
+
+    def with_operating(self, speed=None, eccentricity=None, track_class=None):
+        """A copy at another operating condition, validated like the file."""
+        op = self.operating
+        op = replace(op, speed=op.speed if speed is None else float(speed),
+                     eccentricity=op.eccentricity if eccentricity is None else float(eccentricity),
+                     track_class=op.track_class if track_class is None else track_class,
+                     track_preset=op.track_preset if track_class is None else None)
+        _check_operating(op, self.vehicle, self.file, "operating")
+        return replace(self, operating=op)
+
+
+def _check_operating(op, vehicle, file, path):
+    if not (isinstance(op.speed, float) and math.isfinite(op.speed) and op.speed > 0):
+        raise SpecError(file, f"{path}.speed", f"must be > 0 m/s, got {op.speed!r}")
+    lo, hi = vehicle.eccentricity_span()
+    if not (lo < op.eccentricity < hi):
+        raise SpecError(file, f"{path}.eccentricity",
+                        f"{op.eccentricity:g} m puts the car-body CG outside its supports; "
+                        f"expected {lo:g} m < e < {hi:g} m (|e| < L)")
+    try:
+        op.spectrum()
+    except ValueError as exc:
+        raise SpecError(file, f"{path}.track", str(exc)) from None
+
+
+def problem_from_dict(data, file="<problem>", base_dir=None):
+    """Validate a parsed problem TOML document (vehicle by path or inline table)."""
+    base_dir = Path(base_dir if base_dir is not None else Path(file).parent)
+    root = _Table(data, file)
+    name = root.string("name", Path(str(file)).stem)
+    description = root.string("description", "")
+    vraw = root.raw("vehicle", required=True)
+    if isinstance(vraw, str):
+        vfile = base_dir / vraw
+        vehicle = load_vehicle(vfile)
+        vehicle_file = str(vfile)
+    elif isinstance(vraw, dict):
+        vehicle, vehicle_file = vehicle_from_dict(vraw, f"{file} [vehicle]"), str(file)
+    else:
+        raise root.error("vehicle", f"expected a vehicle file path or an inline table, got {vraw!r}")
+
+    op_t = root.table("operating", required=True)
+    tr = op_t.table("track", required=True)
+    model = tr.string("model", "two-corner", choices=("two-corner", "fra"))
+    tclass = tr.raw("class")
+    if tclass is not None and (isinstance(tclass, bool) or not isinstance(tclass, int)):
+        raise tr.error("class", f"expected an integer track class, got {tclass!r}")
+    preset = tr.string("preset")
+    if (tclass is None) == (preset is None) and not (model == "fra" and preset is not None):
+        raise tr.error("class", "give exactly one of 'class' or 'preset'")
+    tr.done()
+    op = Operating(op_t.number("speed", required=True, unit="m/s"),
+                   op_t.number("eccentricity", 0.0, unit="m"), model, tclass, preset)
+    op_t.done()
+    _check_operating(op, vehicle, file, "operating")
+
+    an_t = root.table("analysis")
+    an = Settings()
+    if an_t is not None:
+        band = an_t.raw("band", list(an.band))
+        if (not isinstance(band, list) or len(band) != 2
+                or not all(isinstance(b, (int, float)) and not isinstance(b, bool) for b in band)
+                or not 0 < band[0] < band[1]):
+            raise an_t.error("band", f"expected [f_min, f_max] in Hz with 0 < f_min < f_max, got {band!r}")
+        resolution = an_t.number("resolution", an.resolution, positive=True)
+        if not 0.25 <= resolution <= 16:
+            raise an_t.error("resolution", f"expected a grid refinement factor in [0.25, 16], got {resolution!r}")
+        an = Settings(tuple(float(b) for b in band), resolution,
+                      an_t.string("stress_factor", an.stress_factor, choices=tuple(STRESS_FACTORS)),
+                      an_t.number("ks_rho", an.ks_rho, positive=True, unit="s²/m"),
+                      an_t.string("weighting", an.weighting, choices=tuple(WEIGHTINGS)))
+        an_t.done()
+
+    stage_names = [s.name for s in vehicle.stages]
+    variables = []
+    des = root.table("design", required=True)
+    for vname in list(des.data):
+        t = des.table(vname)
+        path = t.string("path", required=True)
+        stage, _, param = path.partition(".")
+        if stage not in stage_names or param not in STAGE_PARAMETERS:
+            raise t.error("path", f"unknown path {path!r}; expected '<stage>.<parameter>' with stage in "
+                                  f"{stage_names} and parameter in {list(STAGE_PARAMETERS)}")
+        st = vehicle.stage(stage)
+        if param.startswith("coil.") and st.coil is None:
+            raise t.error("path", f"stage {stage!r} has no coil (its springs are given by stiffness)")
+        if param == "stiffness" and st.coil is not None:
+            raise t.error("path", f"stage {stage!r} is a coil stage; vary 'coil.d' instead of 'stiffness'")
+        bounds = t.raw("bounds", required=True)
+        if (not isinstance(bounds, list) or len(bounds) != 2
+                or not all(isinstance(b, (int, float)) and not isinstance(b, bool) and math.isfinite(b)
+                           for b in bounds)):
+            raise t.error("bounds", f"expected [lower, upper], got {bounds!r}")
+        unit = t.string("unit", "")
+        lo, hi = float(bounds[0]), float(bounds[1])
+        if lo <= 0:
+            raise t.error("bounds", f"lower bound {lo:g} {unit} must be > 0 (a physical parameter)")
+        if lo >= hi:
+            raise t.error("bounds", f"lower bound {lo:g} {unit} exceeds upper {hi:g} {unit}")
+        if param == "coil.d" and hi >= st.coil.coil_diameter:
+            raise t.error("bounds", f"wire diameter {hi:g} m is not smaller than the coil diameter "
+                                    f"{st.coil.coil_diameter:g} m")
+        variables.append(Variable(vname, path, lo, hi, unit, t.boolean("log", param == "damping")))
+        t.done()
+    if not variables:
+        raise root.error("design", "at least one design variable is needed")
+    paths = [v.path for v in variables]
+    if len(set(paths)) != len(paths):
+        raise root.error("design", f"two variables set the same path: {paths}")
+
+    known = metric_names(vehicle)
+    obj_t = root.table("objectives", required=True)
+    objectives = obj_t.raw("minimize", required=True)
+    if not isinstance(objectives, list) or not objectives or not all(isinstance(o, str) for o in objectives):
+        raise obj_t.error("minimize", f"expected a non-empty list of metric names, got {objectives!r}")
+    for o in objectives:
+        if o not in known:
+            raise obj_t.error("minimize", _unknown_metric(o, known))
+    obj_t.done()
+
+    constraints = []
+    for t in root.tables("constraints"):
+        m = t.string("metric", required=True)
+        if m not in known:
+            raise t.error("metric", _unknown_metric(m, known))
+        c = Constraint(m, t.number("max"), t.number("min"))
+        if c.max is None and c.min is None:
+            raise t.error("max", "give 'max' and/or 'min' (SI units of the metric)")
+        if c.max is not None and c.min is not None and c.min >= c.max:
+            raise t.error("min", f"min {c.min:g} is not below max {c.max:g}")
+        if any(v == 0 for v in (c.max, c.min) if v is not None):
+            raise t.error("max", "a limit of 0 cannot be normalised (g = value/limit − 1); use a small positive limit")
+        t.done()
+        constraints.append(c)
+
+    baseline = {}
+    bt = root.table("baseline")
+    if bt is not None:
+        for vname in list(bt.data):
+            if vname not in [v.name for v in variables]:
+                raise bt.error(vname, f"unknown design variable; expected one of {[v.name for v in variables]}")
+            baseline[vname] = bt.number(vname, required=True)
+        bt.done()
+    root.done()
+    return ProblemSpec(name, str(file), vehicle, vehicle_file, op, an, tuple(variables), tuple(objectives),
+                       tuple(constraints), baseline, description, data)
+
+
+def _unknown_metric(name, known):
+    import difflib
+
+    close = difflib.get_close_matches(name, known, n=3)
+    hint = f" (did you mean {', '.join(close)}?)" if close else ""
+    return f"unknown metric {name!r}{hint}; `moo metrics PROBLEM.toml` lists the {len(known)} metrics"
+
+
+def load_problem_spec(path):
+    """Read and validate a problem TOML file."""
+    return problem_from_dict(_read_toml(path), str(path), Path(path).parent)
