@@ -9,19 +9,23 @@ import sys
 import numpy as np
 
 
+class UsageError(ValueError):
+    """A command-line value that cannot be used (reported as ``error: …``, exit 2)."""
+
+
 def _set_pairs(pairs, spec):
     design = spec.default_design()
     for item in pairs or []:
         name, sep, value = item.partition("=")
         if not sep:
-            raise SystemExit(f"error: --set {item!r}: expected NAME=VALUE")
+            raise UsageError(f"--set {item!r}: expected NAME=VALUE")
         if name not in design:
-            raise SystemExit(f"error: --set {name}: unknown design variable; expected one of "
+            raise UsageError(f"--set {name}: unknown design variable of {spec.file}; expected one of "
                              f"{', '.join(design)}")
         try:
             design[name] = float(value)
         except ValueError:
-            raise SystemExit(f"error: --set {name}={value}: expected a number (SI units)") from None
+            raise UsageError(f"--set {name}={value}: expected a number (SI units)") from None
     return design
 
 
@@ -72,6 +76,13 @@ def cmd_verify(args):
 
 
 def cmd_bench(args):
+    import os
+
+    single = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    if any(os.environ.get(k) != v for k, v in single.items()):
+        # BLAS reads its thread count when numpy loads: restart pinned to one core.
+        os.environ.update(single)
+        os.execv(sys.executable, [sys.executable, "-m", "moo.cli", *sys.argv[1:]])
     from .bench import run_benchmark
 
     run_benchmark(args.problem, designs=args.designs, naive_designs=args.naive_designs, seed=args.seed)
@@ -118,7 +129,7 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except SpecError as exc:
+    except (SpecError, UsageError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

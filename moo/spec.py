@@ -7,6 +7,7 @@ from an invalid file.
 from __future__ import annotations
 
 import math
+import numbers
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -107,6 +108,10 @@ def _read_toml(path):
         raise SpecError(path, "", "file not found") from None
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(path, "", f"not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise SpecError(path, "", f"not valid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise SpecError(path, "", f"cannot read the file: {exc.strerror or exc}") from None
 
 
 # ---------------------------------------------------------------- vehicle files
@@ -276,10 +281,17 @@ class ProblemSpec:
 
     def with_operating(self, speed=None, eccentricity=None, track_class=None):
         """A copy at another operating condition, validated like the file."""
+        for key, v in (("speed", speed), ("eccentricity", eccentricity)):
+            if v is not None and (isinstance(v, bool) or not isinstance(v, numbers.Real)):
+                raise SpecError(self.file, f"operating.{key}", f"expected a number, got {v!r}")
+        if track_class is not None and (isinstance(track_class, bool)
+                                        or not isinstance(track_class, numbers.Integral)):
+            raise SpecError(self.file, "operating.track.class",
+                            f"expected an integer track class, got {track_class!r}")
         op = self.operating
         op = replace(op, speed=op.speed if speed is None else float(speed),
                      eccentricity=op.eccentricity if eccentricity is None else float(eccentricity),
-                     track_class=op.track_class if track_class is None else track_class,
+                     track_class=op.track_class if track_class is None else int(track_class),
                      track_preset=op.track_preset if track_class is None else None)
         _check_operating(op, self.vehicle, self.file, "operating")
         return replace(self, operating=op)
@@ -296,7 +308,8 @@ def _check_operating(op, vehicle, file, path):
     try:
         op.spectrum()
     except ValueError as exc:
-        raise SpecError(file, f"{path}.track", str(exc)) from None
+        raise SpecError(file, f"{path}.track.{'class' if op.track_preset is None else 'preset'}",
+                        str(exc)) from None
 
 
 def problem_from_dict(data, file="<problem>", base_dir=None):
@@ -308,6 +321,8 @@ def problem_from_dict(data, file="<problem>", base_dir=None):
     vraw = root.raw("vehicle", required=True)
     if isinstance(vraw, str):
         vfile = base_dir / vraw
+        if not vfile.exists():
+            raise root.error("vehicle", f"vehicle file {str(vfile)!r} not found")
         vehicle = load_vehicle(vfile)
         vehicle_file = str(vfile)
     elif isinstance(vraw, dict):
@@ -335,7 +350,8 @@ def problem_from_dict(data, file="<problem>", base_dir=None):
     if an_t is not None:
         band = an_t.raw("band", list(an.band))
         if (not isinstance(band, list) or len(band) != 2
-                or not all(isinstance(b, (int, float)) and not isinstance(b, bool) for b in band)
+                or not all(isinstance(b, (int, float)) and not isinstance(b, bool) and math.isfinite(b)
+                           for b in band)
                 or not 0 < band[0] < band[1]):
             raise an_t.error("band", f"expected [f_min, f_max] in Hz with 0 < f_min < f_max, got {band!r}")
         resolution = an_t.number("resolution", an.resolution, positive=True)
@@ -368,11 +384,13 @@ def problem_from_dict(data, file="<problem>", base_dir=None):
                            for b in bounds)):
             raise t.error("bounds", f"expected [lower, upper], got {bounds!r}")
         unit = t.string("unit", "")
+        u = f" {unit}" if unit else ""
         lo, hi = float(bounds[0]), float(bounds[1])
         if lo <= 0:
-            raise t.error("bounds", f"lower bound {lo:g} {unit} must be > 0 (a physical parameter)")
+            raise t.error("bounds", f"lower bound {lo:g}{u} must be > 0 (a physical parameter)")
         if lo >= hi:
-            raise t.error("bounds", f"lower bound {lo:g} {unit} exceeds upper {hi:g} {unit}")
+            raise t.error("bounds", f"lower bound {lo:g}{u} {'exceeds' if lo > hi else 'equals'} "
+                                    f"upper {hi:g}{u}")
         if param == "coil.d" and hi >= st.coil.coil_diameter:
             raise t.error("bounds", f"wire diameter {hi:g} m is not smaller than the coil diameter "
                                     f"{st.coil.coil_diameter:g} m")

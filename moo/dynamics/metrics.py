@@ -84,7 +84,7 @@ class Settings:
 
 
 def evaluate_vehicle(vehicle, values, speed, eccentricity, spectrum, settings=Settings(),
-                     grid=None, chunk=64):
+                     grid=None, chunk=64, response=frequency_response):
     """Evaluate every metric for a batch of designs.
 
     Parameters
@@ -102,6 +102,10 @@ def evaluate_vehicle(vehicle, values, speed, eccentricity, spectrum, settings=Se
         Overrides the pole-aware grid of :meth:`Settings.grid`.
     chunk : int
         Designs per batched pass (bounds memory: about chunk × lines × 1 kB).
+    response : callable
+        Frequency-response routine (signature of
+        :func:`moo.dynamics.response.frequency_response`); the benchmark swaps in a
+        naive one.
 
     Returns
     -------
@@ -118,7 +122,7 @@ def evaluate_vehicle(vehicle, values, speed, eccentricity, spectrum, settings=Se
         grid = settings.grid(speed, (max(xs) - min(xs)) if vehicle.delays else 0.0)
     parts = [
         _evaluate_chunk(vehicle, {s: {k: a[i:i + chunk] for k, a in v.items()} for s, v in values.items()},
-                        speed, eccentricity, spectrum, settings, grid)
+                        speed, eccentricity, spectrum, settings, grid, response)
         for i in range(0, n, chunk)
     ]
     metrics = {k: np.concatenate([p[0][k] for p in parts]) for k in parts[0][0]}
@@ -127,7 +131,7 @@ def evaluate_vehicle(vehicle, values, speed, eccentricity, spectrum, settings=Se
     return metrics, valid, reason
 
 
-def _evaluate_chunk(vehicle, values, speed, eccentricity, spectrum, settings, grid):
+def _evaluate_chunk(vehicle, values, speed, eccentricity, spectrum, settings, grid, response):
     asm = assemble(vehicle, values, speed, eccentricity)
     n = asm.K.shape[0]
     n_pts, n_el, n_ct = len(asm.point_rows), len(asm.element_rows), len(asm.contact_rows)
@@ -137,7 +141,7 @@ def _evaluate_chunk(vehicle, values, speed, eccentricity, spectrum, settings, gr
     feed = np.zeros((len(outputs), n_ct))
     feed[n_pts + n_el:] = -np.eye(n_ct)  # contact deflection z_w − r_i
     with np.errstate(all="ignore"):
-        H, lam, grid = frequency_response(asm.M, asm.C, asm.K, asm.inputs, asm.delays, outputs, feed, grid)
+        H, lam, grid = response(asm.M, asm.C, asm.K, asm.inputs, asm.delays, outputs, feed, grid)
         nf = np.shape(grid.f)[-1]
         P = (H.real**2 + H.imag**2) * np.broadcast_to(grid.map(lambda f: spectrum.temporal_psd_hz(f, speed)) * grid.w, (n, nf))[:, None, :]
         # Body-point acceleration PSD weightings: unweighted, comfort (W_k), Sperling (B_z).

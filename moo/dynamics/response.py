@@ -1,14 +1,16 @@
 """Batched frequency response by the pseudo-excitation method, in pole–residue form.
 
 For M q̈ + C q̇ + K q = Σ_i b_i r(t − τ_i), the pseudo-response of an output
-y = Cᵀq + D·r to r̃ = e^{−iωτ_i}·√S is ỹ(ω) = H(ω)·√S with
+y = Cᵀq + D·r to r̃_i = e^{−iωτ_i}·√S is ỹ(ω) = H(ω)·√S with
 
-    H_o(ω) = Σ_k (C_y V)_{ok} / (iω − λ_k) · Σ_i (V⁻¹ B)_{ki} e^{−iωτ_i} + Σ_i D_{oi} e^{−iωτ_i},
+    H_o(ω) = Σ_k (C_y V)_{ok} / (iω − λ_k) · Σ_i (V⁻¹ B)_{ki} e^{−iωτ_i} + Σ_i D_oi e^{−iωτ_i},
 
 λ_k, V the eigenvalues and eigenvectors of the first-order state matrix. One batched
 eigendecomposition per design replaces a linear solve per design and frequency line.
-Designs whose eigenvector matrix is too ill-conditioned for the modal form (near
-repeated, defective poles) are solved directly, line by line.
+(The symmetric shortcut V⁻¹ = diag(1/d_k)·VᵀP is not used: symmetric front and rear
+bogies give exactly repeated poles, whose eigenvectors LAPACK does not P-orthogonalise.)
+Designs whose eigenvector matrix is too ill-conditioned (near-defective poles, e.g. a
+critically damped mode) are solved directly, line by line.
 """
 
 from __future__ import annotations
@@ -19,40 +21,35 @@ import numpy as np
 MODAL_CONDITION_LIMIT = 1e8
 
 
-def state_matrices(M, C, K, inputs):
-    """First-order form x = [q, q̇]: A (n, 2m, 2m) and B (2m, n_in) per unit rail input."""
+def state_matrix(M, C, K):
+    """First-order state matrix of x = [q, q̇], (n, 2m, 2m)."""
     n, m = K.shape[0], K.shape[1]
     Minv = np.linalg.inv(M)
     A = np.zeros((n, 2 * m, 2 * m))
     A[:, :m, m:] = np.eye(m)
     A[:, m:, :m] = -Minv @ K
     A[:, m:, m:] = -Minv @ C
-    B = np.zeros((2 * m, inputs.shape[1]))
-    B[m:] = Minv @ inputs
-    return A, B
+    return A
 
 
-def poles(A):
-    """Eigenvalues of every design's state matrix (n, 2m), rad/s."""
-    return np.linalg.eigvals(A)
-
-
-def modal_form(A):
-    """Poles λ (n, 2m), eigenvectors V and their inverse W, and where the modal form is
-    well-conditioned enough to use (cond₁(V) < MODAL_CONDITION_LIMIT, all finite)."""
-    lam, V = np.linalg.eig(A)
+def modal_form(M, C, K):
+    """Poles λ (n, 2m), eigenvectors V and their inverse W, batched over designs, and
+    where the modal form is usable (finite, cond₁(V) < MODAL_CONDITION_LIMIT)."""
+    with np.errstate(all="ignore"):
+        lam, V = np.linalg.eig(state_matrix(M, C, K))
     ok = np.all(np.isfinite(lam), axis=1) & np.all(np.isfinite(V), axis=(1, 2))
     W = np.full_like(V, np.nan)
-    for j in ([np.flatnonzero(ok)] if ok.any() else []):
+    if ok.any():
         try:
-            W[j] = np.linalg.inv(V[j])
-        except np.linalg.LinAlgError:  # one singular V: invert one by one
-            for i in j:
+            W[ok] = np.linalg.inv(V[ok])
+        except np.linalg.LinAlgError:  # a singular V somewhere: invert one by one
+            for i in np.flatnonzero(ok):
                 try:
                     W[i] = np.linalg.inv(V[i])
                 except np.linalg.LinAlgError:
                     ok[i] = False
-    cond = np.abs(V).sum(axis=1).max(axis=1) * np.abs(W).sum(axis=1).max(axis=1)
+    with np.errstate(all="ignore"):
+        cond = np.abs(V).sum(axis=1).max(axis=1) * np.abs(W).sum(axis=1).max(axis=1)
     return lam, V, W, ok & (cond < MODAL_CONDITION_LIMIT)
 
 
@@ -86,9 +83,8 @@ def frequency_response(M, C, K, inputs, delays, outputs, feedthrough, grid):
     grid : FrequencyGrid
         The lines used.
     """
-    A, B = state_matrices(M, C, K, inputs)
-    m, n = M.shape[0], len(A)
-    lam, V, W, modal = modal_form(A)
+    n, m = K.shape[0], M.shape[0]
+    lam, V, W, modal = modal_form(M, C, K)
     if callable(grid):
         grid = grid(lam)
     omega = np.broadcast_to(2 * np.pi * np.asarray(grid.f, dtype=float), (n, np.shape(grid.f)[-1]))
@@ -97,14 +93,13 @@ def frequency_response(M, C, K, inputs, delays, outputs, feedthrough, grid):
     H = np.empty((n, outputs.shape[0], omega.shape[1]), dtype=complex)
     every = slice(None) if modal.all() else modal
     if modal.any():
-        CV = outputs @ V[every, :m, :]  # (nm, n_out, 2m)
-        WB = W[every] @ B  # (nm, 2m, n_in)
-        G = WB @ E[every]
+        participation = W[every, :, m:] @ np.linalg.solve(M, inputs)  # V⁻¹B, (nm, 2m, n_in)
+        G = participation @ E[every]
         np.divide(G, np.subtract(1j * omega[every, None, :], lam[every][:, :, None]), out=G)
-        H[every] = CV @ G
+        H[every] = (outputs @ V[every, :m, :]) @ G
     if not modal.all():
-        d = ~modal
-        H[d] = direct_response(M, C[d], K[d], inputs, E[d], outputs, omega[d])
+        bad = ~modal
+        H[bad] = direct_response(M, C[bad], K[bad], inputs, E[bad], outputs, omega[bad])
     rows, cols = np.nonzero(feedthrough)
     for r, c in zip(rows, cols):  # a few direct terms (contact deflection z_w − r_i)
         H[:, r, :] += feedthrough[r, c] * E[:, c, :]
@@ -114,7 +109,8 @@ def frequency_response(M, C, K, inputs, delays, outputs, feedthrough, grid):
 def direct_response(M, C, K, inputs, E, outputs, omega):
     """Reference route: solve Z(ω) ũ = B e^{−iωτ} line by line.
 
-    Shapes: C, K (n, m, m); E (n, n_in, n_f); omega (n, n_f). Returns (n, n_out, n_f).
+    Shapes: C, K (n, m, m); E (n, n_in, n_f); omega (n, n_f). Returns (n, n_out, n_f);
+    NaN where Z is singular.
     """
     w = omega[:, :, None, None]
     Z = K[:, None] - w**2 * M + 1j * w * C[:, None]

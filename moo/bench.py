@@ -1,0 +1,114 @@
+"""``moo bench``: evaluator throughput against a naive per-line matrix inverse.
+
+Both run in this process on one core (BLAS threads pinned to 1 before numpy loads).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .dynamics.grid import FrequencyGrid, trapezoid_log_grid
+from .dynamics.metrics import evaluate_vehicle
+from .dynamics.response import modal_form
+from .dynamics.vehicle import stage_values
+from .evaluation import as_spec, evaluate
+
+NAIVE_LINES = 1200  # a plain log-spaced grid converged to 0.1 % (DESIGN §6: 1 000–1 500)
+
+
+def naive_response(M, C, K, inputs, delays, outputs, feedthrough, grid):
+    """Reference: for each design and line form Z(ω), invert it, multiply out the outputs."""
+    n = K.shape[0]
+    lam = np.linalg.eigvals(np.concatenate(  # poles, for stability and the grid only
+        [np.concatenate([np.zeros_like(K), np.broadcast_to(np.eye(M.shape[0]), K.shape)], 2),
+         np.concatenate([-np.linalg.solve(M, K), -np.linalg.solve(M, C)], 2)], 1))
+    if callable(grid):
+        grid = grid(lam)
+    f = np.broadcast_to(grid.f, (n, np.shape(grid.f)[-1]))
+    H = np.empty((n, outputs.shape[0], f.shape[1]), dtype=complex)
+    for d in range(n):
+        for j in range(f.shape[1]):
+            w = 2 * np.pi * f[d, j]
+            e = np.exp(-1j * w * delays)
+            Zinv = np.linalg.inv(K[d] - w**2 * M + 1j * w * C[d])
+            H[d, :, j] = outputs @ (Zinv @ (inputs @ e)) + feedthrough @ e
+    return H, lam, grid
+
+
+def random_designs(spec, n, seed):
+    """Uniform designs over the bounds (log-uniform where a variable is ``log``)."""
+    rng = np.random.default_rng(seed)
+    cols = []
+    for v in spec.variables:
+        if v.log:
+            cols.append(np.exp(rng.uniform(np.log(v.lower), np.log(v.upper), n)))
+        else:
+            cols.append(rng.uniform(v.lower, v.upper, n))
+    return np.column_stack(cols)
+
+
+def _best_of(fn, repeat):
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def run_benchmark(problem, designs=2000, naive_designs=40, seed=0, repeat=3, out=print):
+    """Time ``moo.evaluate`` and the naive reference; print designs/s and ratios.
+
+    Returns a dict of the measured figures.
+    """
+    spec = as_spec(problem)
+    X = random_designs(spec, designs, seed)
+    evaluate(spec, X[:64])  # warm-up
+    t_fast, df = _best_of(lambda: evaluate(spec, X), repeat)
+    fast_rate = designs / t_fast
+
+    op = spec.operating
+    Xn = X[:naive_designs]
+    vals = stage_values(spec.vehicle, {v.path: Xn[:, j] for j, v in enumerate(spec.variables)}, len(Xn))
+    args = (spec.vehicle, vals, op.speed, op.eccentricity, op.spectrum(), spec.analysis)
+    plain = trapezoid_log_grid(spec.analysis.band, NAIVE_LINES)
+    t_naive, (m_naive, _, _) = _best_of(
+        lambda: evaluate_vehicle(*args, grid=plain, response=naive_response), 1)
+    naive_rate = len(Xn) / t_naive
+    t_same, (m_same, _, _) = _best_of(lambda: evaluate_vehicle(*args, response=naive_response), 1)
+    same_rate = len(Xn) / t_same
+
+    # The naive reference must agree with the fast evaluator (same metrics, own grid).
+    names = [k for k in m_naive if np.all(np.isfinite(m_naive[k]))]
+    diff = max(np.max(np.abs(df[k].to_numpy()[:len(Xn)] / m_naive[k] - 1)) for k in names)
+    diff_same = max(np.max(np.abs(df[k].to_numpy()[:len(Xn)] / m_same[k] - 1)) for k in names)
+    lines = _lines_per_design(spec, X[:256])
+    figures = {"designs": designs, "fast_designs_per_s": fast_rate, "naive_designs_per_s": naive_rate,
+               "ratio": fast_rate / naive_rate, "naive_same_grid_designs_per_s": same_rate,
+               "ratio_same_grid": fast_rate / same_rate, "max_rel_diff_vs_naive": diff,
+               "max_rel_diff_same_grid": diff_same, "lines_per_design": lines,
+               "metrics": len(df.columns) - len(spec.var_names) - 2}
+    out(f"problem {spec.name}: {designs} random designs, {figures['metrics']} metrics each, one core")
+    out(f"  moo.evaluate (pole-aware grid, {lines:.0f} lines/design)  {fast_rate:9.0f} designs/s")
+    out(f"  naive inv(Z) per line, plain grid {NAIVE_LINES} lines      {naive_rate:9.1f} designs/s   "
+        f"ratio {fast_rate / naive_rate:6.1f}x   max rel diff {diff:.1e}")
+    out(f"  naive inv(Z) per line, the same grid               {same_rate:9.1f} designs/s   "
+        f"ratio {fast_rate / same_rate:6.1f}x   max rel diff {diff_same:.1e}")
+    big = 100_000
+    out(f"  memory: evaluation runs in chunks of 64 designs; {big} designs stay bounded "
+        f"(about {64 * lines * 20 * 16 * 4 / 1e6:.0f} MB of work arrays)")
+    return figures
+
+
+def _lines_per_design(spec, X):
+    op = spec.operating
+    vals = stage_values(spec.vehicle, {v.path: X[:, j] for j, v in enumerate(spec.variables)}, len(X))
+    from .dynamics.vehicle import assemble
+
+    asm = assemble(spec.vehicle, vals, op.speed, op.eccentricity)
+    lam, *_ = modal_form(asm.M, asm.C, asm.K)
+    xs = [c.at.x for c in spec.vehicle.contacts]
+    grid = spec.analysis.grid(op.speed, (max(xs) - min(xs)) if spec.vehicle.delays else 0.0)(lam)
+    return float(np.mean(np.sum(grid.w > 0, axis=1)))

@@ -1,0 +1,51 @@
+import numpy as np
+import pytest
+
+from moo.dynamics.comfort import comfort_band, ks_aggregate, sperling_bz, wk_asymptotic, wk_response
+
+# DESIGN §6 check values of |W_k| (ISO 2631-1 Table 3 to three figures).
+WK_CHECK = {0.5: 0.418, 1.0: 0.482, 4.0: 0.967, 6.3: 1.054, 12.5: 0.902, 80.0: 0.132}
+
+
+@pytest.mark.parametrize("f", sorted(WK_CHECK))
+def test_wk_check_values(f):
+    assert abs(wk_response(f)) == pytest.approx(WK_CHECK[f], abs=6e-4)
+
+
+def test_wk_is_band_limited():
+    assert abs(wk_response(0.01)) < 1e-3
+    assert abs(wk_response(2000.0)) < 1e-2
+
+
+def test_asymptotic_weighting_is_the_seed_000_piecewise():
+    assert wk_asymptotic([1.0, 3.0, 8.0, 25.0]) == pytest.approx([0.5, 0.75, 1.0, 0.5])
+
+
+def test_sperling_bz_low_frequency_limit_and_peak():
+    # B_z → 0.588·√1.911·f as f → 0; the filter peaks near 5–6 Hz.
+    f = 1e-3
+    assert sperling_bz(f) == pytest.approx(0.588 * np.sqrt(1.911) * f, rel=1e-4)
+    grid = np.linspace(0.5, 30, 3000)
+    assert 4.0 < grid[np.argmax(sperling_bz(grid))] < 7.0
+
+
+@pytest.mark.parametrize("aw, expected", [
+    (0.2, "not uncomfortable"),
+    (0.4, "a little uncomfortable"),
+    (0.55, "a little uncomfortable / fairly uncomfortable"),
+    (0.9, "fairly uncomfortable / uncomfortable"),
+    (1.3, "uncomfortable / very uncomfortable"),
+    (2.2, "very uncomfortable / extremely uncomfortable"),
+    (3.0, "extremely uncomfortable"),
+])
+def test_comfort_bands_overlap_as_iso_annex_c(aw, expected):
+    assert comfort_band(aw) == expected
+
+
+def test_ks_bounds_and_no_overflow():
+    v = np.array([[0.5, 0.52, 0.7], [10.0, 10.0, 10.0]])
+    ks = ks_aggregate(v, 200.0, axis=1)
+    assert np.all(ks >= v.max(axis=1))
+    assert ks[0] == pytest.approx(0.7, abs=1e-9)
+    assert ks[1] == pytest.approx(10.0 + np.log(3) / 200.0)  # (1/ρ) ln n above the max
+    assert np.isfinite(ks_aggregate(np.array([1e4, 1e4 + 1]), 1e3))

@@ -1,0 +1,40 @@
+"""Grid convergence: every metric within 0.1 % of a dense reference (DESIGN §6)."""
+
+import numpy as np
+import pytest
+from conftest import random_designs
+
+from moo.dynamics.grid import gauss_log_grid
+from moo.dynamics.metrics import Settings, evaluate_vehicle
+from moo.dynamics.track import track_spectrum
+from moo.dynamics.vehicle import stage_values
+
+TOL = 1e-3
+
+
+def _max_rel(a, b):
+    return max((np.max(np.abs(a[k] / b[k] - 1)), k) for k in b)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("vehicle, speed, track", [
+    ("coach", 15.0, ("two-corner", 4)), ("coach", 20.0, ("two-corner", 4)),
+    ("coach", 55.0, ("two-corner", 5)), ("coach", 30.0, ("fra", 5)),
+    ("six_dof", 20.0, ("two-corner", 4)),
+])
+def test_default_grid_is_converged(vehicle, speed, track, request):
+    veh = request.getfixturevalue(vehicle)
+    sp = track_spectrum(*track)
+    vals = stage_values(veh, random_designs(250, seed=int(speed)), 250)
+    settings = Settings()
+    default, ok, _ = evaluate_vehicle(veh, vals, speed, 2.0, sp, settings)
+    assert ok.all()
+    # Independent reference: a plain Gauss grid with 40× the lines, not pole-aware.
+    dense, _, _ = evaluate_vehicle(veh, vals, speed, 2.0, sp, settings,
+                                   grid=gauss_log_grid(settings.band, 16000, 8))
+    err, worst = _max_rel(default, dense)
+    assert err < TOL, f"{worst}: {err:.2e}"
+    # Refinement of the default grid itself (resolution 2) moves nothing by more than 0.1 %.
+    fine, _, _ = evaluate_vehicle(veh, vals, speed, 2.0, sp, Settings(resolution=2.0))
+    err, worst = _max_rel(default, fine)
+    assert err < TOL, f"{worst}: {err:.2e}"
