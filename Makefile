@@ -21,7 +21,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)
-	$(BIN)/moo bench problems/younesian2009.toml
+	$(BIN)/moo bench problems/younesian2009.toml --memory-designs 100000
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -18,7 +18,7 @@ from .evaluation import as_spec, evaluate
 NAIVE_LINES = 1200  # a plain log-spaced grid converged to 0.1 % (DESIGN §6: 1 000–1 500)
 
 
-def naive_response(M, C, K, inputs, delays, outputs, feedthrough, grid):
+def naive_response(M, C, K, inputs, delays, outputs, feedthrough, grid, amplitude=None):
     """Reference: for each design and line form Z(ω), invert it, multiply out the outputs."""
     n = K.shape[0]
     lam = np.linalg.eigvals(np.concatenate(  # poles, for stability and the grid only
@@ -27,11 +27,14 @@ def naive_response(M, C, K, inputs, delays, outputs, feedthrough, grid):
     if callable(grid):
         grid = grid(lam)
     f = np.broadcast_to(grid.f, (n, np.shape(grid.f)[-1]))
+    weight = np.broadcast_to(grid.w, f.shape)
     H = np.empty((n, outputs.shape[0], f.shape[1]), dtype=complex)
     for d in range(n):
         for j in range(f.shape[1]):
             w = 2 * np.pi * f[d, j]
             e = np.exp(-1j * w * delays)
+            if amplitude is not None:
+                e = e * amplitude(f[d, j]) * np.sqrt(weight[d, j])
             Zinv = np.linalg.inv(K[d] - w**2 * M + 1j * w * C[d])
             H[d, :, j] = outputs @ (Zinv @ (inputs @ e)) + feedthrough @ e
     return H, lam, grid
@@ -58,7 +61,15 @@ def _best_of(fn, repeat):
     return best, out
 
 
-def run_benchmark(problem, designs=2000, naive_designs=40, seed=0, repeat=3, out=print):
+def peak_memory_mb():
+    """Peak resident memory of this process so far, MB (Linux ru_maxrss is in kB)."""
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def run_benchmark(problem, designs=2000, naive_designs=40, seed=0, repeat=3, memory_designs=0,
+                  out=print):
     """Time ``moo.evaluate`` and the naive reference; print designs/s and ratios.
 
     Returns a dict of the measured figures.
@@ -96,9 +107,15 @@ def run_benchmark(problem, designs=2000, naive_designs=40, seed=0, repeat=3, out
         f"ratio {fast_rate / naive_rate:6.1f}x   max rel diff {diff:.1e}")
     out(f"  naive inv(Z) per line, the same grid               {same_rate:9.1f} designs/s   "
         f"ratio {fast_rate / same_rate:6.1f}x   max rel diff {diff_same:.1e}")
-    big = 100_000
-    out(f"  memory: evaluation runs in chunks of 64 designs; {big} designs stay bounded "
-        f"(about {64 * lines * 20 * 16 * 4 / 1e6:.0f} MB of work arrays)")
+    if memory_designs:
+        before = peak_memory_mb()
+        t0 = time.perf_counter()
+        big = evaluate(spec, random_designs(spec, memory_designs, seed + 1))
+        figures.update(memory_designs=memory_designs, peak_memory_mb=peak_memory_mb(),
+                       memory_designs_per_s=memory_designs / (time.perf_counter() - t0))
+        out(f"  one call with {memory_designs} designs: peak memory {figures['peak_memory_mb']:.0f} MB "
+            f"(before: {before:.0f} MB), {figures['memory_designs_per_s']:.0f} designs/s, "
+            f"{int(big['feasible'].sum())} feasible")
     return figures
 
 

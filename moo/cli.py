@@ -85,7 +85,8 @@ def cmd_bench(args):
         os.execv(sys.executable, [sys.executable, "-m", "moo.cli", *sys.argv[1:]])
     from .bench import run_benchmark
 
-    run_benchmark(args.problem, designs=args.designs, naive_designs=args.naive_designs, seed=args.seed)
+    run_benchmark(args.problem, designs=args.designs, naive_designs=args.naive_designs, seed=args.seed,
+                  memory_designs=args.memory_designs)
     return 0
 
 
@@ -119,6 +120,8 @@ def build_parser():
     b.add_argument("--designs", type=int, default=2000)
     b.add_argument("--naive-designs", type=int, default=40)
     b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--memory-designs", type=int, default=0,
+                   help="also evaluate this many designs in one call and report peak memory")
     b.set_defaults(func=cmd_bench)
     return p
 

@@ -42,7 +42,7 @@ def design_matrix(spec, X):
     return X
 
 
-def evaluate_arrays(spec, X, chunk=64):
+def evaluate_arrays(spec, X, chunk=1000):
     """Evaluate designs; the array form behind :func:`evaluate`.
 
     Returns

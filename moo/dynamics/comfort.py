@@ -10,31 +10,50 @@ _WK = {"f3": 12.5, "f4": 12.5, "q4": 0.63, "f5": 2.37, "q5": 0.91, "f6": 3.35, "
 _WD = {"f3": 2.0, "f4": 2.0, "q4": 0.63}
 
 
-def _iso_weighting(f, p):
-    s = 2j * np.pi * np.asarray(f, dtype=float)
-    w1, w2 = 2 * np.pi * _BAND["f1"], 2 * np.pi * _BAND["f2"]
-    q = _BAND["q1"]
-    h_high = s**2 / (s**2 + w1 * s / q + w1**2)
-    h_low = w2**2 / (s**2 + w2 * s / q + w2**2)
+def _sections(p):
+    """Second-order sections (b0, b1, b2, a0, a1, a2) in s = iω (rad/s) of an ISO weighting:
+    H = Π (b0 + b1·s + b2·s²) / (a0 + a1·s + a2·s²)."""
+    w1, w2, q = 2 * np.pi * _BAND["f1"], 2 * np.pi * _BAND["f2"], _BAND["q1"]
     w3, w4 = 2 * np.pi * p["f3"], 2 * np.pi * p["f4"]
-    h_trans = (1 + s / w3) / (1 + s / (p["q4"] * w4) + s**2 / w4**2)
-    h = h_high * h_low * h_trans
+    out = [(0.0, 0.0, 1.0, w1**2, w1 / q, 1.0),                     # H_h, high-pass
+           (w2**2, 0.0, 0.0, w2**2, w2 / q, 1.0),                   # H_l, low-pass
+           (1.0, 1 / w3, 0.0, 1.0, 1 / (p["q4"] * w4), 1 / w4**2)]  # H_t, transition
     if "f5" in p:
         w5, w6 = 2 * np.pi * p["f5"], 2 * np.pi * p["f6"]
-        h = h * (w5 / w6) ** 2 * (1 + s / (p["q5"] * w5) + s**2 / w5**2) / (
-            1 + s / (p["q6"] * w6) + s**2 / w6**2
-        )
+        g = (w5 / w6) ** 2
+        out.append((g, g / (p["q5"] * w5), g / w5**2, 1.0, 1 / (p["q6"] * w6), 1 / w6**2))  # H_s
+    return tuple(out)
+
+
+_SECTIONS = {"wk": _sections(_WK), "wd": _sections(_WD)}
+
+
+def _iso_weighting(f, sections):
+    s = 2j * np.pi * np.asarray(f, dtype=float)
+    h = 1.0
+    for b0, b1, b2, a0, a1, a2 in sections:
+        h = h * (b0 + b1 * s + b2 * s**2) / (a0 + a1 * s + a2 * s**2)
     return h
+
+
+def _iso_gain_squared(f, sections):
+    """|H(i·2πf)|² in real arithmetic: |b0 − b2ω² + i·b1ω|² / |a0 − a2ω² + i·a1ω|²."""
+    w = 2 * np.pi * np.asarray(f, dtype=float)
+    w2 = w * w
+    g = 1.0
+    for b0, b1, b2, a0, a1, a2 in sections:
+        g = g * (((b0 - b2 * w2) ** 2 + b1 * b1 * w2) / ((a0 - a2 * w2) ** 2 + a1 * a1 * w2))
+    return g
 
 
 def wk_response(f):
     """Complex ISO 2631-1 W_k (vertical) frequency response H_h·H_l·H_t·H_s at f (Hz)."""
-    return _iso_weighting(f, _WK)
+    return _iso_weighting(f, _SECTIONS["wk"])
 
 
 def wd_response(f):
     """Complex ISO 2631-1 W_d (horizontal) frequency response at f (Hz)."""
-    return _iso_weighting(f, _WD)
+    return _iso_weighting(f, _SECTIONS["wd"])
 
 
 def wk_asymptotic(f):
@@ -43,10 +62,11 @@ def wk_asymptotic(f):
     return np.select([f < 2.0, f < 4.0, f < 12.5], [0.5, f / 4.0, 1.0], 12.5 / f)
 
 
+# Squared gains |W(f)|², applied to acceleration PSDs.
 WEIGHTINGS = {
-    "wk": lambda f: np.abs(wk_response(f)),
-    "wd": lambda f: np.abs(wd_response(f)),
-    "wk-asymptotic": wk_asymptotic,
+    "wk": lambda f: _iso_gain_squared(f, _SECTIONS["wk"]),
+    "wd": lambda f: _iso_gain_squared(f, _SECTIONS["wd"]),
+    "wk-asymptotic": lambda f: wk_asymptotic(f) ** 2,
 }
 
 

@@ -84,7 +84,7 @@ class Settings:
 
 
 def evaluate_vehicle(vehicle, values, speed, eccentricity, spectrum, settings=Settings(),
-                     grid=None, chunk=64, response=frequency_response):
+                     grid=None, chunk=1000, response=frequency_response):
     """Evaluate every metric for a batch of designs.
 
     Parameters
@@ -101,7 +101,7 @@ def evaluate_vehicle(vehicle, values, speed, eccentricity, spectrum, settings=Se
     grid : FrequencyGrid or callable, optional
         Overrides the pole-aware grid of :meth:`Settings.grid`.
     chunk : int
-        Designs per batched pass (bounds memory: about chunk × lines × 1 kB).
+        Designs per batched pass (bounds memory: about chunk × 40 kB at the default grid).
     response : callable
         Frequency-response routine (signature of
         :func:`moo.dynamics.response.frequency_response`); the benchmark swaps in a
@@ -141,17 +141,21 @@ def _evaluate_chunk(vehicle, values, speed, eccentricity, spectrum, settings, gr
     feed = np.zeros((len(outputs), n_ct))
     feed[n_pts + n_el:] = -np.eye(n_ct)  # contact deflection z_w − r_i
     with np.errstate(all="ignore"):
-        H, lam, grid = response(asm.M, asm.C, asm.K, asm.inputs, asm.delays, outputs, feed, grid)
-        nf = np.shape(grid.f)[-1]
-        P = (H.real**2 + H.imag**2) * np.broadcast_to(grid.map(lambda f: spectrum.temporal_psd_hz(f, speed)) * grid.w, (n, nf))[:, None, :]
+        # H is the quadrature-weighted pseudo-response: Σ|H|² = ∫ S_y df over the band.
+        H, lam, grid = response(asm.M, asm.C, asm.K, asm.inputs, asm.delays, outputs, feed, grid,
+                                amplitude=lambda f: np.sqrt(spectrum.temporal_psd_hz(f, speed)))
+        nf = H.shape[-1]
+        Hv = H.view(np.float64).reshape(n, len(outputs), nf, 2)
+        power = np.einsum("npfc,npfc->npf", Hv[:, :n_pts], Hv[:, :n_pts])
         # Body-point acceleration PSD weightings: unweighted, comfort (W_k), Sperling (B_z).
         weights = np.broadcast_to(grid.map(lambda f: _body_weights(f, settings.weighting)), (n, 3, nf))
-        body = np.einsum("npf,nwf->npw", P[:, :n_pts], weights)
+        body = np.einsum("npf,nwf->npw", power, weights)
         a_rms = np.sqrt(body[:, :, 0])
         aw = np.sqrt(body[:, :, 1])
         wz = (2.0 * body[:, :, 2]) ** 0.15
-        travel = np.sqrt(P[:, n_pts:n_pts + n_el].sum(axis=-1))
-        sigma_dP = asm.contact_stiffness * np.sqrt(P[:, n_pts + n_el:].sum(axis=-1))
+        variance = np.einsum("nofc,nofc->no", Hv[:, n_pts:], Hv[:, n_pts:])
+        travel = np.sqrt(variance[:, :n_el])
+        sigma_dP = asm.contact_stiffness * np.sqrt(variance[:, n_el:])
 
     static_force, contact_load, singular = _static(asm)
     m = {}
@@ -210,7 +214,7 @@ def _evaluate_chunk(vehicle, values, speed, eccentricity, spectrum, settings, gr
 def _body_weights(f, weighting):
     """(…, 3, n_f): ω⁴, ω⁴|W|² and ω⁴(100·B_z)² for displacement → acceleration PSDs."""
     w4 = (2 * np.pi * f) ** 4
-    return np.stack([w4, w4 * WEIGHTINGS[weighting](f) ** 2, w4 * (100.0 * sperling_bz(f)) ** 2], axis=-2)
+    return np.stack([w4, w4 * WEIGHTINGS[weighting](f), w4 * (100.0 * sperling_bz(f)) ** 2], axis=-2)
 
 
 def _static(asm):

@@ -19,6 +19,7 @@ import numpy as np
 
 # cond₁(V) above which the modal form loses digits; such designs are solved directly.
 MODAL_CONDITION_LIMIT = 1e8
+BLOCK = 40  # designs per cache-sized block of the per-line work
 
 
 def state_matrix(M, C, K):
@@ -53,7 +54,7 @@ def modal_form(M, C, K):
     return lam, V, W, ok & (cond < MODAL_CONDITION_LIMIT)
 
 
-def frequency_response(M, C, K, inputs, delays, outputs, feedthrough, grid):
+def frequency_response(M, C, K, inputs, delays, outputs, feedthrough, grid, amplitude=None):
     """Transfer functions from the (delayed) rail irregularity to every output.
 
     Parameters
@@ -73,11 +74,16 @@ def frequency_response(M, C, K, inputs, delays, outputs, feedthrough, grid):
     grid : FrequencyGrid or callable
         Frequency lines (Hz), shared (n_f,) or per design (n, n_f); or a function of
         the poles (n, 2m) returning one.
+    amplitude : callable, optional
+        √S(f) of the irregularity (m/√Hz), elementwise in f. When given, the
+        pseudo-excitation is e^{−iωτ_i}·√(S(f)·w) with w the quadrature weight, so that
+        Σ |H|² over the lines is the band integral ∫ S_y df.
 
     Returns
     -------
     H : ndarray (n, n_out, n_f), complex
-        Output per unit √S of the irregularity (output units per metre).
+        Output per unit pseudo-excitation (output units per metre), or the weighted
+        pseudo-response when ``amplitude`` is given.
     lam : ndarray (n, 2m), complex
         Poles, rad/s.
     grid : FrequencyGrid
@@ -88,22 +94,52 @@ def frequency_response(M, C, K, inputs, delays, outputs, feedthrough, grid):
     if callable(grid):
         grid = grid(lam)
     omega = np.broadcast_to(2 * np.pi * np.asarray(grid.f, dtype=float), (n, np.shape(grid.f)[-1]))
-    E = grid.map(lambda f: np.exp(-2j * np.pi * delays[:, None] * f[..., None, :]))  # (…, n_in, n_f)
-    E = np.broadcast_to(E, (n,) + E.shape[-2:])
-    H = np.empty((n, outputs.shape[0], omega.shape[1]), dtype=complex)
-    every = slice(None) if modal.all() else modal
-    if modal.any():
-        participation = W[every, :, m:] @ np.linalg.solve(M, inputs)  # V⁻¹B, (nm, 2m, n_in)
-        G = participation @ E[every]
-        np.divide(G, np.subtract(1j * omega[every, None, :], lam[every][:, :, None]), out=G)
-        H[every] = (outputs @ V[every, :m, :]) @ G
-    if not modal.all():
+    E = pseudo_excitation(grid, delays, amplitude, n)
+    iw = 1j * omega
+    if modal.all():
+        H = _modal_response(M, inputs, outputs, lam, V, W, E, iw)
+    else:
+        H = np.empty((n, outputs.shape[0], omega.shape[1]), dtype=complex)
+        if modal.any():
+            H[modal] = _modal_response(M, inputs, outputs, lam[modal], V[modal], W[modal], E[modal], iw[modal])
         bad = ~modal
         H[bad] = direct_response(M, C[bad], K[bad], inputs, E[bad], outputs, omega[bad])
     rows, cols = np.nonzero(feedthrough)
     for r, c in zip(rows, cols):  # a few direct terms (contact deflection z_w − r_i)
         H[:, r, :] += feedthrough[r, c] * E[:, c, :]
     return H, lam, grid
+
+
+def _modal_response(M, inputs, outputs, lam, V, W, E, iw, block=BLOCK):
+    """Σ_k (C_y V)_k (V⁻¹B E)_k / (iω − λ_k) for designs whose modal form is usable.
+
+    The (designs × poles × lines) work arrays are formed ``block`` designs at a time,
+    small enough to stay in cache.
+    """
+    m = M.shape[0]
+    participation = W[:, :, m:] @ np.linalg.solve(M, inputs)  # V⁻¹B, (n, 2m, n_in)
+    modal_outputs = outputs @ V[:, :m, :]  # (n, n_out, 2m)
+    H = np.empty((len(lam), outputs.shape[0], iw.shape[-1]), dtype=complex)
+    for b in range(0, len(lam), block):
+        s = slice(b, b + block)
+        G = participation[s] @ E[s]
+        np.divide(G, np.subtract(iw[s, None, :], lam[s, :, None]), out=G)
+        np.matmul(modal_outputs[s], G, out=H[s])
+    return H
+
+
+def pseudo_excitation(grid, delays, amplitude, n):
+    """e^{−iωτ_i}, times √(S·w) when ``amplitude`` is given: (n, n_in, n_f)."""
+    def lines(f):
+        E = np.ones(f.shape[:-1] + (len(delays),) + f.shape[-1:], dtype=complex)
+        for i in np.flatnonzero(delays):  # the leading contact has no delay
+            E[..., i, :] = np.exp(-2j * np.pi * delays[i] * f)
+        return E if amplitude is None else E * amplitude(f)[..., None, :]
+
+    E = grid.map(lines)
+    if amplitude is not None:
+        E = E * np.sqrt(grid.w)[..., None, :]
+    return np.broadcast_to(E, (n,) + E.shape[-2:])
 
 
 def direct_response(M, C, K, inputs, E, outputs, omega):

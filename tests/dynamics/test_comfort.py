@@ -49,3 +49,11 @@ def test_ks_bounds_and_no_overflow():
     assert ks[0] == pytest.approx(0.7, abs=1e-9)
     assert ks[1] == pytest.approx(10.0 + np.log(3) / 200.0)  # (1/ρ) ln n above the max
     assert np.isfinite(ks_aggregate(np.array([1e4, 1e4 + 1]), 1e3))
+
+
+def test_squared_gains_equal_the_complex_filters():
+    from moo.dynamics.comfort import WEIGHTINGS, wd_response
+
+    f = np.geomspace(0.1, 400, 200)
+    assert WEIGHTINGS["wk"](f) == pytest.approx(np.abs(wk_response(f)) ** 2, rel=1e-12)
+    assert WEIGHTINGS["wd"](f) == pytest.approx(np.abs(wd_response(f)) ** 2, rel=1e-12)

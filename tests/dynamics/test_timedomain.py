@@ -1,0 +1,104 @@
+"""Time-domain Monte Carlo route: its building blocks against closed forms, then the
+spectral evaluator against it."""
+
+import numpy as np
+import pytest
+import scipy.integrate
+
+from moo.dynamics.timedomain import (discretise_foh, simulate_mean_square, state_space_response,
+                                     track_inputs, track_lines, wk_state_space)
+from moo.dynamics.track import track_spectrum
+
+# Single-DOF oscillator m ẍ + c ẋ + k x = k·u(t): 1 kg, 2 Hz, ζ = 0.05.
+M1, F_N, ZETA = 1.0, 2.0, 0.05
+K1 = M1 * (2 * np.pi * F_N) ** 2
+C1 = 2 * ZETA * np.sqrt(K1 * M1)
+A1 = np.array([[0.0, 1.0], [-K1 / M1, -C1 / M1]])
+B1 = np.array([[0.0], [K1 / M1]])
+
+
+def sdof_h(f):
+    """Analytic receptance x/u of the oscillator at f (Hz)."""
+    w = 2 * np.pi * f
+    return K1 / (K1 - M1 * w**2 + 1j * C1 * w)
+
+
+def run_sdof(f, dt, steps):
+    """x at t_n = n·dt, started on the analytic steady state of u = cos(2πft)."""
+    phi, g0, g1 = discretise_foh(A1, B1, dt)
+    H, w = sdof_h(f), 2 * np.pi * f
+    x = np.array([H.real, -w * H.imag])  # x(0), ẋ(0) of Re(H e^{iωt})
+    t = np.arange(steps) * dt
+    u = np.cos(w * t)
+    out = np.empty(steps)
+    for n in range(steps):
+        out[n] = x[0]
+        if n + 1 < steps:
+            x = phi @ x + g0[:, 0] * u[n] + g1[:, 0] * u[n + 1]
+    return t, out
+
+
+def test_foh_cosine_matches_analytic_steady_state():
+    f, dt = 1.7, 1e-3
+    t, x = run_sdof(f, dt, 6000)
+    exact = (sdof_h(f) * np.exp(2j * np.pi * f * t)).real
+    # FOH attenuation (π f dt)²/3 ≈ 1e-5 of the amplitude; nothing else may show.
+    assert np.max(np.abs(x - exact)) <= 3e-5 * abs(sdof_h(f))
+
+
+def test_foh_attenuation_is_sinc_squared():
+    # A coarse step: the piecewise-linear input's fundamental is sinc²(f·dt) of the
+    # cosine (3 ‰ here), so the response is H(f)·sinc²(f·dt) up to tiny images.
+    f, dt = 1.7, 0.02
+    t, x = run_sdof(f, dt, 2000)
+    late = slice(1000, None)  # the start was the continuous steady state, let it settle
+    phasor = 2 * np.mean(x[late] * np.exp(-2j * np.pi * f * t[late]))
+    assert abs(phasor / sdof_h(f) - np.sinc(f * dt) ** 2) < 2e-5
+    assert abs(abs(phasor / sdof_h(f)) - 1) > 2e-3
+
+
+def test_mean_square_of_periodic_two_tone_input():
+    # Two lines on a 10 s period: mean square over a period is Σ |H|² A²/2 exactly.
+    dt, T = 1e-3, 10.0
+    t = np.arange(int(T / dt)) * dt
+    lines = [(0.8, 0.02), (2.3, 0.01)]
+    u = sum(a * np.cos(2 * np.pi * f * t + 0.3 * i) for i, (f, a) in enumerate(lines))
+    Cy, Dy = np.array([[1.0, 0.0]]), np.zeros((1, 1))
+    ms = simulate_mean_square(A1, B1, Cy, Dy, u[None, None, :], dt, settle_steps=0)
+    expected = sum(abs(sdof_h(f)) ** 2 * a**2 / 2 for f, a in lines)
+    assert ms.shape == (1, 1)
+    assert ms[0, 0] == pytest.approx(expected, rel=1e-4)
+
+
+def test_wk_state_space_check_values():
+    f = np.array([0.5, 1.0, 4.0, 6.3, 12.5, 80.0])
+    design_values = np.array([0.418, 0.482, 0.967, 1.054, 0.902, 0.132])  # DESIGN §6
+    assert np.abs(state_space_response(wk_state_space(), f)) == pytest.approx(design_values, abs=6e-4)
+
+
+def test_track_realisation_power_and_delays():
+    spectrum, v, band, T, dt = track_spectrum("two-corner", 4), 20.0, (0.5, 80.0), 100.0, 1e-3
+    delays = np.array([0.0, 7 * dt, 0.125])
+    r = track_inputs(spectrum, v, band, T, dt, delays, np.random.default_rng(0), samples=2)
+    assert r.shape == (2, 3, 100_000)
+    _, amp = track_lines(spectrum, v, band, T)
+    # Parseval: the mean square over a period is the line sum, for every sample and delay.
+    assert np.mean(r**2, axis=-1) == pytest.approx(np.full((2, 3), np.sum(amp**2) / 2), rel=1e-10)
+    variance, _ = scipy.integrate.quad(lambda f: spectrum.temporal_psd_hz(f, v), *band, limit=200)
+    assert np.sum(amp**2) / 2 == pytest.approx(variance, rel=1e-4)
+    np.testing.assert_allclose(r[:, 1], np.roll(r[:, 0], 7, axis=-1), atol=1e-12 * np.abs(r).max())
+    assert not np.allclose(r[0, 0], r[1, 0])  # independent phases
+
+
+@pytest.mark.slow
+def test_spectral_metrics_match_time_domain_simulation():
+    from moo.spec import load_problem_spec
+    from moo.verification import verify_design
+
+    spec = load_problem_spec("problems/younesian2009.toml")
+    table = verify_design(spec, spec.default_design(), samples=4, seed=1)
+    n = spec.vehicle
+    assert len(table) == 2 * len(n.points) + len(n.elements) + len(n.contacts)
+    assert np.all(np.isfinite(table["rel_diff"]))
+    worst = table.loc[table["rel_diff"].abs().idxmax()]
+    assert abs(worst["rel_diff"]) <= 0.03, table.to_string(index=False)
