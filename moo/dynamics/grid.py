@@ -19,25 +19,22 @@ class FrequencyGrid:
     """Frequency lines f (Hz) and weights w (Hz) with ∫ g df ≈ Σ w·g(f).
 
     ``f`` is shared by all designs, shape (n_f,), or per design, (n, n_f). A per-design
-    grid may pick its lines (``pick``, (n, n_f)) from shared lines and per-design extra
-    ones, ``concatenate([shared, extra[i]])``, so that functions of frequency alone are
-    evaluated once on the shared lines.
+    grid may be made of shared lines followed by per-design extra ones (``shared``,
+    ``extra``), so that functions of frequency alone are evaluated once on the shared
+    lines.
     """
 
     f: np.ndarray
     w: np.ndarray
     shared: np.ndarray | None = None
     extra: np.ndarray | None = None
-    pick: np.ndarray | None = None
 
     def map(self, func):
         """``func`` evaluated at every line, shaped like ``f``; ``func`` must act elementwise."""
         if self.shared is None:
             return func(self.f)
         a, b = func(self.shared), func(self.extra)
-        full = np.concatenate([np.broadcast_to(a, b.shape[:-1] + a.shape[-1:]), b], axis=-1)
-        pick = self.pick.reshape(self.pick.shape[:1] + (1,) * (full.ndim - 2) + self.pick.shape[1:])
-        return np.take_along_axis(full, pick, axis=-1)
+        return np.concatenate([np.broadcast_to(a, b.shape[:-1] + a.shape[-1:]), b], axis=-1)
 
 
 def gauss_log_grid(band, lines, order=6):
@@ -169,9 +166,6 @@ def pole_aware_grid(band, poles, base_edges=None, edges_per_pole=5, refined_pole
     f_shared, f_extra = np.exp(base_nodes), np.exp(extra_nodes)
     w = np.concatenate([keep_b * base_w * f_shared, keep_e * extra_w * f_extra], axis=1)
     f = np.concatenate([np.broadcast_to(f_shared, (n, len(f_shared))), f_extra], axis=1)
-    # Drop the lines of weight zero (replaced base panels, gaps): keep as many per design
-    # as the busiest design of the batch needs.
-    keep = w > 0
-    pick = np.argsort(~keep, axis=1, kind="stable")[:, :max(1, int(keep.sum(axis=1).max()))]
-    return FrequencyGrid(np.take_along_axis(f, pick, 1), np.take_along_axis(w, pick, 1),
-                         shared=f_shared, extra=f_extra, pick=pick)
+    # Replaced base lines and gaps keep weight zero rather than being dropped, so that a
+    # design's lines, and so its metrics to the last bit, never depend on its batch.
+    return FrequencyGrid(f, w, shared=f_shared, extra=f_extra)

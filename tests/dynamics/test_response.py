@@ -76,3 +76,17 @@ def test_batch_order_and_chunking_do_not_change_results(coach):
     m2, _, _ = evaluate_vehicle(coach, stage_values(coach, d, 50), 20.0, 2.0, sp, chunk=64)
     for k in m1:
         assert np.allclose(m1[k], m2[k], rtol=1e-12), k
+
+
+def test_a_design_evaluates_to_the_same_bits_in_any_batch():
+    # Serial and parallel runs split populations differently; fronts must be identical.
+    from moo.bench import random_designs as problem_designs
+    from moo.evaluation import as_spec, evaluate_arrays
+
+    spec = as_spec("problems/younesian2009.toml")
+    X = problem_designs(spec, 120, 3)
+    whole, _, _ = evaluate_arrays(spec, X)
+    first, _, _ = evaluate_arrays(spec, X[:47])
+    rest, _, _ = evaluate_arrays(spec, X[47:], chunk=13)
+    for k in whole:
+        assert np.array_equal(whole[k], np.concatenate([first[k], rest[k]])), k
