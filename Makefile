@@ -15,7 +15,8 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/moo evaluate problems/younesian2009.toml
+	$(BIN)/moo run problems/younesian2009.toml
+	$(BIN)/moo show
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

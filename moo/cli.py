@@ -90,6 +90,86 @@ def cmd_bench(args):
     return 0
 
 
+def _progress_line(p):
+    """Live progress on stderr: rewritten in place on a terminal, every 10th generation otherwise."""
+    hv = f"{p['hypervolume']:.4f}" if p["feasible"] else "-"
+    text = (f"gen {p['generation']:4d}  evaluations {p['evaluations']:7d}  feasible "
+            f"{p['feasible']:7d}  hypervolume {hv}  elapsed {p['elapsed']:7.1f} s")
+    if sys.stderr.isatty():
+        sys.stderr.write("\r" + text)
+    elif p["generation"] % 10 == 0 or p["generation"] == 1:
+        sys.stderr.write(text + "\n")
+    sys.stderr.flush()
+
+
+def cmd_run(args):
+    from .runs import start_run
+
+    overrides = {"name": args.algorithm, "pop": args.pop, "gen": args.gen, "seed": args.seed,
+                 "evaluations": args.evaluations}
+    run = start_run(args.problem, overrides, workers=args.workers, dask=args.dask, name=args.name,
+                    root=args.runs_dir, on_progress=_progress_line,
+                    operating={"speed": args.speed, "eccentricity": args.eccentricity,
+                               "track_class": args.track_class})
+    m = run.manifest()
+    if sys.stderr.isatty():
+        sys.stderr.write("\n")
+    print(f"run {run.id} {m['status']}: {m['progress']['evaluations']} evaluations in "
+          f"{m['progress']['elapsed']:.1f} s, stored in {run.folder}")
+    return 0
+
+
+def cmd_resume(args):
+    from .runs import resume_run
+
+    run = resume_run(args.id, workers=args.workers, dask=args.dask, root=args.runs_dir,
+                     on_progress=_progress_line)
+    if sys.stderr.isatty():
+        sys.stderr.write("\n")
+    m = run.manifest()
+    print(f"run {run.id} {m['status']}: {m['progress']['evaluations']} evaluations, stored in {run.folder}")
+    return 0
+
+
+def cmd_runs(args):
+    from .report_text import runs_table
+    from .runs import RunStore
+
+    print(runs_table(RunStore(args.runs_dir).list()))
+    return 0
+
+
+def cmd_show(args):
+    from .report_text import run_summary
+    from .runs import RunStore
+
+    store = RunStore(args.runs_dir)
+    run_id = args.id or store.newest()
+    print(run_summary(store.open(run_id), rows=args.rows))
+    return 0
+
+
+def cmd_export(args):
+    from .runs import RunStore
+
+    run = RunStore(args.runs_dir).open(args.id)
+    front = run.front()
+    if front is None:
+        front = run.evaluations().iloc[:0]
+    if args.format == "csv":
+        sys.stdout.write(front.to_csv(index=False))
+    else:
+        print(json.dumps({"run": run.manifest(), "front": json.loads(front.to_json(orient="records"))},
+                         indent=2))
+    return 0
+
+
+def _run_args(p):
+    p.add_argument("--workers", type=int, help="evaluate each population in N chunks on N processes")
+    p.add_argument("--dask", metavar="ADDR", help="Dask scheduler address, or 'local' for a LocalCluster")
+    p.add_argument("--runs-dir", default=None, help="run store folder (default runs/, or $MOO_RUNS_DIR)")
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog="moo", description="railmoo: multi-objective design of "
                                 "railway vehicle suspensions (spectral ride comfort vs spring stress)")
@@ -115,6 +195,39 @@ def build_parser():
     v.add_argument("--seed", type=int, default=1, help="random seed of the phases")
     v.set_defaults(func=cmd_verify)
 
+    r = sub.add_parser("run", help="optimize a problem (NSGA-II, GA, NSGA-III, SLSQP) into the run store")
+    r.add_argument("problem")
+    r.add_argument("--algorithm", choices=("nsga2", "ga", "nsga3", "slsqp"))
+    r.add_argument("--pop", type=int, help="population size (≥ 4)")
+    r.add_argument("--gen", type=int, help="generations")
+    r.add_argument("--evaluations", type=int, help="evaluation budget instead of generations")
+    r.add_argument("--seed", type=int)
+    r.add_argument("--name", help="run id (letters, digits, . _ -)")
+    _operating_args(r)
+    _run_args(r)
+    r.set_defaults(func=cmd_run)
+
+    rs = sub.add_parser("resume", help="continue an interrupted or killed run from its checkpoint")
+    rs.add_argument("id")
+    _run_args(rs)
+    rs.set_defaults(func=cmd_resume)
+
+    ls = sub.add_parser("runs", help="table of the runs in the store")
+    ls.add_argument("--runs-dir", default=None)
+    ls.set_defaults(func=cmd_runs)
+
+    sh = sub.add_parser("show", help="summary of a run: front with units, best per objective, knee point")
+    sh.add_argument("id", nargs="?", help="run id (default: the newest run)")
+    sh.add_argument("--rows", type=int, default=20, help="front rows to show (evenly spread)")
+    sh.add_argument("--runs-dir", default=None)
+    sh.set_defaults(func=cmd_show)
+
+    ex = sub.add_parser("export", help="a run's front as CSV or JSON on standard output")
+    ex.add_argument("id")
+    ex.add_argument("--format", choices=("csv", "json"), default="csv")
+    ex.add_argument("--runs-dir", default=None)
+    ex.set_defaults(func=cmd_export)
+
     b = sub.add_parser("bench", help="evaluator speed against a naive per-line inverse")
     b.add_argument("problem", nargs="?", default="problems/younesian2009.toml")
     b.add_argument("--designs", type=int, default=2000)
@@ -127,12 +240,14 @@ def build_parser():
 
 
 def main(argv=None):
+    from .parallel import BackendError
+    from .runs import RunError
     from .spec import SpecError
 
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (SpecError, UsageError) as exc:
+    except (SpecError, UsageError, RunError, BackendError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

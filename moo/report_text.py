@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from .dynamics.comfort import comfort_band
 from .dynamics.metrics import metric_names, metric_unit
 from .evaluation import format_value
@@ -44,3 +46,83 @@ def evaluation_table(spec, row):
     lines += ["", "feasible  " + ("yes" if row["feasible"] else f"no: {row['reason']}"),
               "(per-spring values: --json)"]
     return "\n".join(lines)
+
+
+def runs_table(manifests):
+    """One line per run: id, status, progress, created."""
+    if not manifests:
+        return "no runs"
+    lines = [f"{'id':48s} {'status':11s} {'algorithm':9s} {'gen':>5s} {'evals':>7s} {'feasible':>8s} "
+             f"{'hypervol':>8s}  created"]
+    for m in manifests:
+        p = m.get("progress", {})
+        lines.append(f"{m['id']:48s} {m['status']:11s} {m['algorithm']['name']:9s} {p.get('generation', 0):5d} "
+                     f"{p.get('evaluations', 0):7d} {p.get('feasible', 0):8d} {p.get('hypervolume', 0):8.4f}  "
+                     f"{m['created']}")
+    return "\n".join(lines)
+
+
+def _design_line(spec, row):
+    return ", ".join(f"{v.name} = {row[v.name]:.4g} {v.unit}".rstrip() for v in spec.variables)
+
+
+def run_summary(run, rows=20):
+    """``moo show``: manifest summary, front table with units, best per objective, knee."""
+    from .optimize import knee_point
+
+    m = run.manifest()
+    spec = run.spec()
+    p = m["progress"]
+    a = m["algorithm"]
+    out = [f"run       {m['id']}  ({m['status']})",
+           f"problem   {m['problem']}  hash {m['problem_hash'][:12]}",
+           f"algorithm {a['name']}  pop {a['pop']}  gen {a['gen']}  seed {a['seed']}  backend {m['backend']}",
+           f"progress  generation {p['generation']}, {p['evaluations']} evaluations, {p['feasible']} feasible, "
+           f"hypervolume {p['hypervolume']:.4f}, {p['elapsed']:.1f} s"]
+    if m.get("error"):
+        out.append(f"error     {m['error']}")
+    front = run.front()
+    if front is None or not len(front):
+        out.append("front     no feasible design yet")
+        if m.get("least_infeasible"):
+            li = m["least_infeasible"]
+            out.append(f"least infeasible: {_design_line(spec, li['design'])}  ({li['design'].get('reason', '')})")
+        return "\n".join(out)
+    objs = list(spec.objectives)
+    front = front.sort_values(objs[0]).reset_index(drop=True)
+    cols = spec.var_names + objs + [c.metric for c in spec.constraints if c.metric not in objs]
+    head = [f"{c}" + (f" [{_unit(spec, c)}]" if _unit(spec, c) else "") for c in cols]
+    widths = [max(len(h), 11) for h in head]
+    shown = front.iloc[np.unique(np.linspace(0, len(front) - 1, min(rows, len(front))).round().astype(int))]
+    out += ["", f"front: {len(front)} designs, feasible and non-dominated"
+            + (f"; {len(shown)} shown, evenly spread (all: moo export {m['id']})" if len(shown) < len(front) else ""),
+            "  " + "  ".join(h.rjust(w) for h, w in zip(head, widths))]
+    for _, row in shown.iterrows():
+        out.append("  " + "  ".join(_cell(spec, c, row[c]).rjust(w) for c, w in zip(cols, widths)))
+    out.append("")
+    for o in objs:
+        best = front.loc[front[o].idxmin()]
+        out.append(f"best {o}: {format_value(o, best[o])} at {_design_line(spec, best)}")
+    k = knee_point(front[objs].to_numpy(float))
+    if k is not None and len(objs) >= 2:
+        row = front.iloc[k]
+        vals = ", ".join(f"{o} = {format_value(o, row[o])}" for o in objs)
+        out.append(f"knee point: {vals} at {_design_line(spec, row)}")
+        if "aw_max" in objs:
+            out.append(f"  ISO 2631 comfort: {comfort_band(row['aw_max'])}")
+    return "\n".join(out)
+
+
+def _unit(spec, col):
+    for v in spec.variables:
+        if v.name == col:
+            return v.unit
+    unit = metric_unit(col)
+    return {"Pa": "MPa", "m": "mm"}.get(unit, "" if unit == "-" else unit)
+
+
+def _cell(spec, col, value):
+    if col in spec.var_names:
+        return f"{value:.5g}"
+    scale = {"Pa": 1e-6, "m": 1e3}.get(metric_unit(col), 1.0)
+    return f"{value * scale:.5g}"

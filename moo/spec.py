@@ -254,6 +254,73 @@ class Operating:
         return track_spectrum(self.track_model, self.track_class, self.track_preset)
 
 
+ALGORITHMS = ("nsga2", "ga", "nsga3", "slsqp")
+
+
+@dataclass(frozen=True)
+class AlgorithmSettings:
+    """Optimizer settings (``[algorithm]`` table; CLI flags override).
+
+    ``gen`` generations or, when set, an ``evaluations`` budget; operator parameters
+    default to pymoo's (SBX η = 15, p = 0.9; PM η = 20). ``partitions``: NSGA-III
+    reference directions; ``starts``: SLSQP multi-start count.
+    """
+
+    name: str = "nsga2"
+    pop: int = 100
+    gen: int = 100
+    evaluations: int | None = None
+    seed: int = 1
+    crossover_eta: float = 15.0
+    crossover_prob: float = 0.9
+    mutation_eta: float = 20.0
+    partitions: int = 12
+    starts: int = 8
+
+    def validated(self, file="<command line>", key="algorithm"):
+        """Check ranges; return self. Raises SpecError naming the key."""
+        def err(k, msg):
+            return SpecError(file, f"{key}.{k}", msg)
+
+        if self.name not in ALGORITHMS:
+            raise err("name", f"unknown algorithm {self.name!r}; expected one of {', '.join(ALGORITHMS)}")
+        for k, lo in (("pop", 4), ("gen", 1), ("partitions", 1), ("starts", 1)):
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise err(k, f"expected a whole number ≥ {lo}, got {v!r}")
+        if self.evaluations is not None and (not isinstance(self.evaluations, int) or self.evaluations < self.pop):
+            raise err("evaluations", f"expected a whole number ≥ pop ({self.pop}), got {self.evaluations!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise err("seed", f"expected a whole number ≥ 0, got {self.seed!r}")
+        if not 0 <= self.crossover_prob <= 1:
+            raise err("crossover_prob", f"expected a probability in [0, 1], got {self.crossover_prob!r}")
+        for k in ("crossover_eta", "mutation_eta"):
+            if not getattr(self, k) > 0:
+                raise err(k, f"expected a distribution index > 0, got {getattr(self, k)!r}")
+        return self
+
+
+def _algorithm(t, n_obj):
+    default = AlgorithmSettings(name="nsga2" if n_obj >= 2 else "ga")
+    if t is None:
+        return default
+    kw = {}
+    for k in ("name",):
+        if t.has(k):
+            kw[k] = t.string(k)
+    for k in ("pop", "gen", "evaluations", "seed", "partitions", "starts"):
+        if t.has(k):
+            v = t.raw(k)
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise t.error(k, f"expected a whole number, got {v!r}")
+            kw[k] = v
+    for k in ("crossover_eta", "crossover_prob", "mutation_eta"):
+        if t.has(k):
+            kw[k] = t.number(k)
+    t.done()
+    return replace(default, **kw).validated(t.file, t.path)
+
+
 @dataclass(frozen=True)
 class ProblemSpec:
     """A validated design problem."""
@@ -269,6 +336,7 @@ class ProblemSpec:
     constraints: tuple[Constraint, ...]
     baseline: dict = field(default_factory=dict)
     description: str = ""
+    algorithm: AlgorithmSettings = AlgorithmSettings()
     raw: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -435,9 +503,28 @@ def problem_from_dict(data, file="<problem>", base_dir=None):
                 raise bt.error(vname, f"unknown design variable; expected one of {[v.name for v in variables]}")
             baseline[vname] = bt.number(vname, required=True)
         bt.done()
+    algorithm = _algorithm(root.table("algorithm"), len(objectives))
     root.done()
     return ProblemSpec(name, str(file), vehicle, vehicle_file, op, an, tuple(variables), tuple(objectives),
-                       tuple(constraints), baseline, description, data)
+                       tuple(constraints), baseline, description, algorithm, data)
+
+
+def problem_document(spec, algorithm=None):
+    """The problem as a TOML-ready dict, self-contained (vehicle inlined) and with the
+    operating condition and algorithm settings actually used, so a run can be redone."""
+    import copy
+    from dataclasses import asdict
+
+    doc = copy.deepcopy(spec.raw)
+    if isinstance(doc.get("vehicle"), str):
+        doc["vehicle"] = _read_toml(spec.vehicle_file)
+    op = spec.operating
+    track = {"model": op.track_model}
+    track.update({"class": op.track_class} if op.track_preset is None else {"preset": op.track_preset})
+    doc["operating"] = {"speed": op.speed, "eccentricity": op.eccentricity, "track": track}
+    settings = asdict(algorithm or spec.algorithm)
+    doc["algorithm"] = {k: v for k, v in settings.items() if v is not None}
+    return doc
 
 
 def _unknown_metric(name, known):

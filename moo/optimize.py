@@ -1,0 +1,156 @@
+"""Algorithms, termination and the generation loop (no files: the run store is a hook)."""
+
+from __future__ import annotations
+
+import numpy as np
+from pymoo.algorithms.moo.nsga2 import NSGA2
+from pymoo.algorithms.moo.nsga3 import NSGA3
+from pymoo.algorithms.soo.nonconvex.ga import GA
+from pymoo.indicators.hv import HV
+from pymoo.operators.crossover.sbx import SBX
+from pymoo.operators.mutation.pm import PM
+from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
+from pymoo.util.ref_dirs import get_reference_directions
+
+from .spec import SpecError
+
+
+def make_algorithm(settings, n_obj):
+    """A pymoo algorithm from :class:`moo.spec.AlgorithmSettings`."""
+    ops = dict(crossover=SBX(eta=settings.crossover_eta, prob=settings.crossover_prob),
+               mutation=PM(eta=settings.mutation_eta), eliminate_duplicates=True)
+    if settings.name == "nsga2":
+        _need(n_obj >= 2, "nsga2", "two or more objectives", n_obj)
+        return NSGA2(pop_size=settings.pop, **ops)
+    if settings.name == "nsga3":
+        _need(n_obj >= 2, "nsga3", "two or more objectives (three or more is its purpose)", n_obj)
+        dirs = get_reference_directions("das-dennis", n_obj, n_partitions=settings.partitions)
+        if settings.pop < len(dirs):
+            raise SpecError("<algorithm>", "algorithm.pop", f"NSGA-III needs pop ≥ the {len(dirs)} reference "
+                            f"directions of {settings.partitions} partitions, got {settings.pop}")
+        return NSGA3(ref_dirs=dirs, pop_size=settings.pop, **ops)
+    if settings.name == "ga":
+        _need(n_obj == 1, "ga", "exactly one objective", n_obj)
+        return GA(pop_size=settings.pop, **ops)
+    raise SpecError("<algorithm>", "algorithm.name", f"{settings.name!r} has no pymoo generation loop")
+
+
+def _need(ok, name, what, n_obj):
+    if not ok:
+        raise SpecError("<algorithm>", "algorithm.name", f"{name} needs {what}; the problem has {n_obj}")
+
+
+def termination(settings):
+    """pymoo termination: an evaluation budget when set, else a generation count."""
+    return ("n_evals", settings.evaluations) if settings.evaluations else ("n_gen", settings.gen)
+
+
+class HypervolumeTracker:
+    """Hypervolume of the feasible non-dominated set, objectives normalised by the ideal
+    and nadir of the first generation that had feasible designs (DESIGN §7), reference
+    point 1.1 in every objective."""
+
+    def __init__(self, reference=1.1):
+        self.reference, self.ideal, self.nadir = reference, None, None
+
+    def __call__(self, F, feasible):
+        F = np.asarray(F)[np.asarray(feasible, dtype=bool)]
+        if len(F) == 0:
+            return 0.0
+        if self.ideal is None:
+            front = F[NonDominatedSorting().do(F, only_non_dominated_front=True)]
+            self.ideal, self.nadir = front.min(axis=0), front.max(axis=0)
+        scale = np.where(self.nadir > self.ideal, self.nadir - self.ideal, 1.0)
+        return float(HV(ref_point=np.full(F.shape[1], self.reference))((F - self.ideal) / scale))
+
+
+def nondominated(F):
+    """Indices of the non-dominated rows of F."""
+    if len(F) == 0:
+        return np.array([], dtype=int)
+    return np.asarray(NonDominatedSorting().do(np.asarray(F), only_non_dominated_front=True))
+
+
+def knee_point(F):
+    """Index of the knee of a front (DESIGN §7): with two objectives, normalised by the
+    front's ideal and nadir, the point farthest from the line through the extremes; with
+    more, the point nearest the ideal."""
+    F = np.asarray(F, dtype=float)
+    if len(F) <= 2:
+        return int(np.argmin(F.sum(axis=1))) if len(F) else None
+    lo, hi = F.min(axis=0), F.max(axis=0)
+    Z = (F - lo) / np.where(hi > lo, hi - lo, 1.0)
+    if F.shape[1] != 2:
+        return int(np.argmin(np.linalg.norm(Z, axis=1)))
+    a, b = Z[np.argmin(Z[:, 0])], Z[np.argmin(Z[:, 1])]
+    d = b - a
+    if not np.any(d):
+        return int(np.argmin(Z.sum(axis=1)))
+    dist = np.abs(d[0] * (Z[:, 1] - a[1]) - d[1] * (Z[:, 0] - a[0])) / np.hypot(*d)
+    return int(np.argmax(dist))
+
+
+class MultiStartSLSQP:
+    """Multi-start SLSQP (scipy) on a single-objective problem, for comparison with the
+    gradient methods of seeds 000/001. One start is one "generation" of the run loop,
+    so it checkpoints and resumes like the evolutionary algorithms. Gradients are
+    scipy's finite differences in the (log-scaled) search space."""
+
+    def __init__(self, starts=8, maxiter=100):
+        self.starts, self.maxiter = starts, maxiter
+
+    def setup(self, problem, termination=None, seed=None, **kwargs):
+        if problem.n_obj != 1:
+            raise SpecError("<algorithm>", "algorithm.name",
+                            f"slsqp needs exactly one objective; the problem has {problem.n_obj}")
+        self.problem, self.seed = problem, seed
+        self.random_state = np.random.default_rng(seed)
+        self.n_gen, self.n_eval, self.results = 0, 0, []
+        self.x0 = problem.xl + self.random_state.random((self.starts, problem.n_var)) * (problem.xu - problem.xl)
+        return self
+
+    def has_next(self):
+        return self.n_gen < self.starts
+
+    def next(self):
+        from scipy.optimize import minimize
+
+        p = self.problem
+        span = p.xu - p.xl
+
+        def evaluate(u):  # u in [0, 1]^n: well-scaled finite differences
+            out = {}
+            p._evaluate((p.xl + np.clip(u, 0, 1) * span)[None, :], out)
+            self.n_eval += 1
+            return out["F"][0, 0], out["G"][0]
+
+        cons = [{"type": "ineq", "fun": (lambda u, j=j: -evaluate(u)[1][j])} for j in range(p.n_ieq_constr)]
+        res = minimize(lambda u: evaluate(u)[0], (self.x0[self.n_gen] - p.xl) / span, method="SLSQP",
+                       bounds=[(0, 1)] * p.n_var, constraints=cons,
+                       options={"maxiter": self.maxiter, "ftol": 1e-9})
+        self.results.append({"x": p.xl + np.clip(res.x, 0, 1) * span, "success": bool(res.success),
+                             "message": str(res.message), "iterations": int(res.nit)})
+        self.n_gen += 1
+
+
+def run_generations(algorithm, on_generation, should_stop=lambda: False):
+    """Advance ``algorithm`` generation by generation, calling ``on_generation(algorithm)``
+    after each; stop early when ``should_stop()`` (checked at generation boundaries)."""
+    while algorithm.has_next() and not should_stop():
+        algorithm.next()
+        on_generation(algorithm)
+
+
+def build(settings, problem):
+    """Set up the algorithm of ``settings`` on ``problem`` with its seed and termination."""
+    if settings.name == "slsqp":
+        return MultiStartSLSQP(settings.starts).setup(problem, seed=settings.seed)
+    algorithm = make_algorithm(settings, problem.n_obj)
+    algorithm.setup(problem, termination=termination(settings), seed=settings.seed, verbose=False)
+    return algorithm
+
+
+def evaluations_done(algorithm):
+    """Evaluations so far (pymoo's evaluator count, or the SLSQP counter)."""
+    ev = getattr(algorithm, "evaluator", None)
+    return ev.n_eval if ev is not None else algorithm.n_eval

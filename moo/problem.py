@@ -1,0 +1,106 @@
+"""pymoo problems built from a problem spec (vectorized: one call per population)."""
+
+from __future__ import annotations
+
+import numpy as np
+from pymoo.core.problem import Problem
+
+from .evaluation import as_spec
+from .parallel import SerialBackend
+
+# Finite stand-ins for designs the physics rejects (DESIGN §7: NaN never reaches pymoo).
+PENALTY_OBJECTIVE = 1e12
+PENALTY_VIOLATION = 1e6
+
+
+class SuspensionProblem(Problem):
+    """The design problem of a spec as a vectorized pymoo ``Problem``.
+
+    Search variables are the design variables, in log10 for variables marked ``log``
+    (the dampings), so that the operators explore decades evenly. Objectives are the
+    spec's metrics (minimized); constraints are g = value/limit − 1 (≤ 0 feasible) for
+    ``max`` limits and 1 − value/limit for ``min`` limits. Designs the physics rejects
+    (unstable, singular, non-finite, non-physical) get PENALTY_OBJECTIVE objectives and a
+    PENALTY_VIOLATION on every constraint.
+
+    Every evaluated batch, with all metrics, is kept in ``batches`` until the run store
+    takes it (:meth:`drain`), so no design is evaluated twice to be recorded.
+    """
+
+    def __init__(self, spec, backend=None):
+        self.spec = spec
+        self.backend = backend if backend is not None else SerialBackend()
+        self.log = np.array([v.log for v in spec.variables])
+        lo = np.array([v.lower for v in spec.variables])
+        hi = np.array([v.upper for v in spec.variables])
+        self.var_names = spec.var_names
+        self.objective_names = list(spec.objectives)
+        self._limits = [(c.metric, c.max, 1.0) for c in spec.constraints if c.max is not None] + \
+                       [(c.metric, c.min, -1.0) for c in spec.constraints if c.min is not None]
+        self.constraint_names = [f"{m} {'<=' if s > 0 else '>='} {lim:g}" for m, lim, s in self._limits]
+        self.batches = []
+        super().__init__(n_var=len(lo), n_obj=len(spec.objectives), n_ieq_constr=len(self._limits),
+                         xl=np.where(self.log, np.log10(lo), lo), xu=np.where(self.log, np.log10(hi), hi))
+
+    def __getstate__(self):  # the backend (worker pools, clients) is not part of a checkpoint
+        state = self.__dict__.copy()
+        state["backend"] = None
+        state["batches"] = []
+        return state
+
+    def to_physical(self, x):
+        """Search-space vectors (n, n_var) → design values in SI units."""
+        x = np.atleast_2d(np.asarray(x, dtype=float))
+        return np.where(self.log, 10.0 ** x, x)
+
+    def to_search(self, X):
+        """Design values in SI units → search-space vectors."""
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        return np.where(self.log, np.log10(X), X)
+
+    def _evaluate(self, x, out, *args, **kwargs):
+        X = self.to_physical(x)
+        metrics, feasible, reason = self.backend.evaluate(self.spec, X)
+        out["F"], out["G"] = objectives_and_constraints(metrics, reason, self.objective_names,
+                                                        self._limits)
+        self.batches.append((X, metrics, feasible, reason))
+
+    def drain(self):
+        """Every batch evaluated since the last call: list of (X, metrics, feasible, reason)."""
+        batches, self.batches = self.batches, []
+        return batches
+
+
+def objectives_and_constraints(metrics, reason, objective_names, limits):
+    """F (n, n_obj) and G (n, n_constr) from evaluated metrics, finite everywhere."""
+    n = len(reason)
+    F = np.column_stack([metrics[o] for o in objective_names]).astype(float)
+    G = np.empty((n, len(limits)))
+    for j, (metric, limit, sign) in enumerate(limits):
+        G[:, j] = sign * (metrics[metric] / limit - 1.0)
+    # Physically rejected designs (not mere constraint violations) get the penalties.
+    physical = np.array([_physical_reason(r) for r in reason], dtype=bool)
+    physical |= ~np.all(np.isfinite(F), axis=1)
+    F[physical] = PENALTY_OBJECTIVE
+    G[physical] = PENALTY_VIOLATION
+    G[~np.isfinite(G)] = PENALTY_VIOLATION
+    return F, G
+
+
+def _physical_reason(reason):
+    return any(part.startswith(("unstable", "singular", "non-finite")) or "not a physical value" in part
+               for part in reason.split("; ") if part)
+
+
+def load_problem(path, backend=None, **operating):
+    """A vectorized pymoo problem from a problem TOML file (or spec).
+
+    Parameters
+    ----------
+    path : str, Path or ProblemSpec
+    backend : evaluation backend, optional
+        Serial by default (see :mod:`moo.parallel`).
+    **operating
+        ``speed`` (m/s), ``eccentricity`` (m), ``track_class`` overrides.
+    """
+    return SuspensionProblem(as_spec(path, **operating), backend)

@@ -1,0 +1,450 @@
+"""The run store: every byte written under ``runs/`` is written here.
+
+Layout of one run, ``runs/<id>/``:
+
+- ``run.json``: id, status (running, completed, failed, interrupted), times, seed,
+  algorithm settings, package versions, problem hash, progress, error;
+- ``problem.toml``: the exact problem, vehicle inlined, operating point and algorithm
+  as used;
+- ``evaluations.csv``: every evaluated design (generation, variables, every metric,
+  feasible, reason), an append-only log: each generation's rows are appended and
+  fsynced *before* the checkpoint that records the file's length, and a resume first
+  cuts the file back to that length, so a kill at any moment leaves it consistent;
+- ``front.csv``: the feasible non-dominated set so far, with all metrics;
+- ``checkpoint.pkl``: the algorithm (its random generator included), the archive and
+  the log length after the last completed generation.
+
+Every file but the log is replaced atomically (temporary file in the same folder,
+fsync, ``os.replace``).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import io
+import json
+import os
+import pickle
+import re
+import shutil
+import signal
+import time
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import optimize
+from .dynamics.metrics import metric_names
+from .evaluation import as_spec
+from .parallel import make_backend
+from .problem import SuspensionProblem
+from .spec import AlgorithmSettings, SpecError, problem_document, problem_from_dict
+
+RUN_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")
+FINAL = ("completed",)
+
+
+class RunError(RuntimeError):
+    """A run that cannot be created, found or resumed."""
+
+
+def default_root():
+    return Path(os.environ.get("MOO_RUNS_DIR", "runs"))
+
+
+def check_run_id(run_id):
+    """A run id is a safe folder name (no separators, no '..')."""
+    if not isinstance(run_id, str) or not RUN_ID.match(run_id) or ".." in run_id:
+        raise RunError(f"invalid run id {run_id!r}: expected letters, digits, '.', '_', '-' "
+                       f"(starting with a letter or digit, at most 128)")
+    return run_id
+
+
+def write_atomic(path, data):
+    """Write bytes or text to ``path`` atomically: temp file in the folder, fsync, replace."""
+    path = Path(path)
+    data = data.encode() if isinstance(data, str) else data
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+def _fsync_dir(folder):
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _now():
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def _versions():
+    import joblib
+    import pymoo
+    import scipy
+
+    from . import __version__
+
+    return {"railmoo": __version__, "numpy": np.__version__, "scipy": scipy.__version__,
+            "pymoo": pymoo.__version__, "pandas": pd.__version__, "joblib": joblib.__version__}
+
+
+def _toml(doc):
+    import tomli_w
+
+    return tomli_w.dumps(doc)
+
+
+class Run:
+    """One run folder."""
+
+    def __init__(self, folder):
+        self.folder = Path(folder)
+        self.id = self.folder.name
+
+    # -- files
+    @property
+    def manifest_path(self):
+        return self.folder / "run.json"
+
+    def manifest(self):
+        try:
+            return json.loads(self.manifest_path.read_text())
+        except FileNotFoundError:
+            raise RunError(f"run {self.id!r}: no run.json in {self.folder}") from None
+
+    def update(self, **fields):
+        m = self.manifest()
+        m.update(fields, updated=_now())
+        write_atomic(self.manifest_path, json.dumps(m, indent=2, default=_json_default))
+        return m
+
+    def spec(self):
+        import tomllib
+
+        path = self.folder / "problem.toml"
+        return problem_from_dict(tomllib.loads(path.read_text()), str(path), Path.cwd())
+
+    def evaluations(self):
+        return pd.read_csv(self.folder / "evaluations.csv", keep_default_na=False,
+                           dtype={"reason": str})
+
+    def front(self):
+        path = self.folder / "front.csv"
+        if not path.exists():
+            return None
+        return pd.read_csv(path, keep_default_na=False, dtype={"reason": str})
+
+    # -- the log and the checkpoint
+    def append_rows(self, df):
+        """Append rows to evaluations.csv, fsynced; returns the file's new length (bytes)."""
+        buf = io.StringIO()
+        df.to_csv(buf, header=False, index=False)
+        with open(self.folder / "evaluations.csv", "ab") as fh:
+            fh.write(buf.getvalue().encode())
+            fh.flush()
+            os.fsync(fh.fileno())
+            return fh.tell()
+
+    def cut_log(self, length):
+        with open(self.folder / "evaluations.csv", "r+b") as fh:
+            fh.truncate(length)
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    def save_checkpoint(self, state):
+        write_atomic(self.folder / "checkpoint.pkl", pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL))
+
+    def load_checkpoint(self):
+        path = self.folder / "checkpoint.pkl"
+        if not path.exists():
+            return None
+        with open(path, "rb") as fh:
+            return pickle.load(fh)
+
+    def write_front(self, df):
+        write_atomic(self.folder / "front.csv", df.to_csv(index=False))
+
+
+def _json_default(o):
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    raise TypeError(repr(o))
+
+
+class RunStore:
+    """The folder of runs (``runs/`` by default, ``MOO_RUNS_DIR`` overrides)."""
+
+    def __init__(self, root=None):
+        self.root = Path(root) if root is not None else default_root()
+
+    def open(self, run_id):
+        check_run_id(run_id)
+        folder = self.root / run_id
+        if not (folder / "run.json").exists():
+            raise RunError(f"unknown run {run_id!r} (no {folder}/run.json)")
+        return Run(folder)
+
+    def list(self):
+        out = []
+        if not self.root.exists():
+            return out
+        for folder in sorted(self.root.iterdir()):
+            if folder.is_dir() and not folder.name.startswith(".") and (folder / "run.json").exists():
+                try:
+                    out.append(Run(folder).manifest())
+                except (RunError, json.JSONDecodeError):
+                    continue
+        return out
+
+    def newest(self):
+        """Id of the most recently created run."""
+        runs = self.list()
+        if not runs:
+            raise RunError(f"no runs in {self.root}")
+        return max(runs, key=lambda m: (m["created"], m["id"]))["id"]
+
+    def create(self, spec, settings, backend_name, name=None):
+        """A new run folder, complete (manifest, problem, log header) or not at all."""
+        doc = problem_document(spec, settings)
+        text = _toml(doc)
+        stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%d-%H%M%S")
+        base = check_run_id(name) if name else check_run_id(f"{spec.name}-{stamp}-s{settings.seed}")
+        self.root.mkdir(parents=True, exist_ok=True)
+        run_id, k = base, 1
+        while (self.root / run_id).exists():
+            k += 1
+            run_id = f"{base}-{k}"
+        tmp = self.root / f".creating-{run_id}-{os.getpid()}"
+        tmp.mkdir()
+        try:
+            write_atomic(tmp / "problem.toml", text)
+            header = ",".join(["generation", *spec.var_names, *metric_names(spec.vehicle), "feasible", "reason"])
+            write_atomic(tmp / "evaluations.csv", header + "\n")
+            manifest = {
+                "id": run_id, "name": name or spec.name, "problem": spec.name, "problem_file": spec.file,
+                "status": "running", "created": _now(), "updated": _now(), "seed": settings.seed,
+                "algorithm": asdict(settings), "backend": backend_name, "versions": _versions(),
+                "problem_hash": hashlib.sha256(text.encode()).hexdigest(), "pid": os.getpid(),
+                "objectives": list(spec.objectives),
+                "constraints": [asdict(c) for c in spec.constraints],
+                "progress": {"generation": 0, "evaluations": 0, "feasible": 0, "hypervolume": 0.0,
+                             "elapsed": 0.0},
+                "error": None,
+            }
+            write_atomic(tmp / "run.json", json.dumps(manifest, indent=2))
+            os.replace(tmp, self.root / run_id)
+            _fsync_dir(self.root)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return Run(self.root / run_id)
+
+
+# ------------------------------------------------------------------ running
+
+class _State:
+    """What a checkpoint holds besides the algorithm."""
+
+    def __init__(self, objectives):
+        self.objectives = objectives
+        self.tracker = optimize.HypervolumeTracker()
+        self.front = None  # DataFrame of the feasible non-dominated rows so far
+        self.least_infeasible = None  # (violation, row dict)
+        self.feasible = 0
+        self.evaluations = 0
+        self.log_length = 0
+        self.elapsed = 0.0
+        self.hypervolume = 0.0
+        self.generation = 0
+
+
+def _rows(problem, batches, generation):
+    frames = []
+    names = metric_names(problem.spec.vehicle)
+    for X, metrics, feasible, reason in batches:
+        df = pd.DataFrame(X, columns=problem.var_names)
+        df.insert(0, "generation", generation)
+        df = pd.concat([df, pd.DataFrame({k: metrics[k] for k in names})], axis=1)
+        df["feasible"] = feasible
+        df["reason"] = reason
+        frames.append(df)
+    return pd.concat(frames, ignore_index=True) if frames else None
+
+
+def _violation(problem, df):
+    from .problem import objectives_and_constraints
+
+    metrics = {c: df[c].to_numpy() for c in df.columns}
+    _, G = objectives_and_constraints(metrics, list(df["reason"]), problem.objective_names, problem._limits)
+    return np.clip(G, 0, None).sum(axis=1) if G.size else np.zeros(len(df))
+
+
+def _advance_state(state, problem, rows):
+    state.evaluations += len(rows)
+    feas = rows[rows["feasible"].to_numpy(bool)]
+    state.feasible += len(feas)
+    pool = feas if state.front is None else pd.concat([state.front, feas], ignore_index=True)
+    if len(pool):
+        F = pool[state.objectives].to_numpy(float)
+        state.front = pool.iloc[optimize.nondominated(F)].reset_index(drop=True)
+        state.hypervolume = state.tracker(state.front[state.objectives].to_numpy(float),
+                                          np.ones(len(state.front), bool))
+    if len(feas) < len(rows):
+        bad = rows[~rows["feasible"].to_numpy(bool)]
+        v = _violation(problem, bad)
+        i = int(np.argmin(v))
+        if state.least_infeasible is None or v[i] < state.least_infeasible[0]:
+            state.least_infeasible = (float(v[i]), bad.iloc[i].to_dict())
+
+
+def _progress(state):
+    return {"generation": state.generation, "evaluations": state.evaluations, "feasible": state.feasible,
+            "hypervolume": state.hypervolume, "elapsed": round(state.elapsed, 3)}
+
+
+def execute(run, algorithm, problem, state, on_progress=None, should_stop=lambda: False):
+    """The generation loop with its bookkeeping: log, front, checkpoint, manifest."""
+    t0 = time.perf_counter() - state.elapsed
+
+    def on_generation(alg):
+        state.generation += 1
+        rows = _rows(problem, problem.drain(), state.generation)
+        if rows is not None:
+            _advance_state(state, problem, rows)
+            state.log_length = run.append_rows(rows)
+        state.elapsed = time.perf_counter() - t0
+        if state.front is not None:
+            run.write_front(state.front)
+        run.save_checkpoint({"algorithm": alg, "state": state})
+        run.update(progress=_progress(state), least_infeasible=_least(state))
+        if on_progress:
+            on_progress(_progress(state))
+
+    optimize.run_generations(algorithm, on_generation, should_stop)
+    return state
+
+
+def _least(state):
+    if state.least_infeasible is None:
+        return None
+    v, row = state.least_infeasible
+    return {"violation": v, "design": {k: row[k] for k in row if k != "generation"}}
+
+
+def start_run(problem, algorithm=None, workers=None, dask=None, name=None, root=None, on_progress=None,
+              operating=None, should_stop=lambda: False):
+    """Create a run and execute it to the end.
+
+    Parameters
+    ----------
+    problem : path or ProblemSpec
+    algorithm : dict, optional
+        Overrides of the problem's ``[algorithm]`` (name, pop, gen, evaluations, seed, …).
+    workers, dask : optional
+        Parallel evaluation (see :mod:`moo.parallel`).
+    name : str, optional
+        Run id to use (a safe folder name).
+    root : path, optional
+        Run store folder.
+    operating : dict, optional
+        ``speed``, ``eccentricity``, ``track_class`` overrides.
+
+    Returns
+    -------
+    Run
+    """
+    spec = as_spec(problem, **(operating or {}))
+    settings = replace(spec.algorithm, **{k: v for k, v in (algorithm or {}).items() if v is not None})
+    settings.validated()
+    backend = make_backend(workers, dask)  # fails before any folder exists
+    try:
+        prob = SuspensionProblem(spec, backend)
+        algo = optimize.build(settings, prob)  # validates the algorithm against the problem
+        run = RunStore(root).create(spec, settings, backend.name, name)
+        return _drive(run, algo, prob, _State(list(spec.objectives)), on_progress, should_stop)
+    finally:
+        backend.close()
+
+
+def resume_run(run_id, workers=None, dask=None, root=None, on_progress=None, should_stop=lambda: False):
+    """Continue an interrupted, failed or killed run from its last checkpoint.
+
+    The algorithm's random generator is restored from the checkpoint, so the run ends
+    with exactly the result an uninterrupted run would have reached.
+    """
+    run = RunStore(root).open(run_id)
+    m = run.manifest()
+    if m["status"] in FINAL:
+        raise RunError(f"run {run_id!r} is {m['status']}; there is nothing to resume")
+    if m["status"] == "running" and _alive(m.get("pid")) and m.get("pid") != os.getpid():
+        raise RunError(f"run {run_id!r} is still running (pid {m['pid']})")
+    backend = make_backend(workers, dask)
+    try:
+        spec = run.spec()
+        settings = AlgorithmSettings(**m["algorithm"])
+        checkpoint = run.load_checkpoint()
+        if checkpoint is None:  # killed before its first generation completed
+            run.cut_log(_header_length(run))
+            prob = SuspensionProblem(spec, backend)
+            algo, state = optimize.build(settings, prob), _State(list(spec.objectives))
+        else:
+            algo, state = checkpoint["algorithm"], checkpoint["state"]
+            prob = algo.problem
+            prob.backend = backend
+            run.cut_log(state.log_length)
+        run.update(status="running", pid=os.getpid(), error=None, backend=backend.name)
+        return _drive(run, algo, prob, state, on_progress, should_stop)
+    finally:
+        backend.close()
+
+
+def _header_length(run):
+    with open(run.folder / "evaluations.csv", "rb") as fh:
+        return len(fh.readline())
+
+
+def _drive(run, algo, prob, state, on_progress, should_stop):
+    previous = signal.getsignal(signal.SIGTERM)
+    if previous is signal.SIG_DFL:  # a polite kill marks the run interrupted
+        signal.signal(signal.SIGTERM, lambda *a: (_ for _ in ()).throw(KeyboardInterrupt()))
+    try:
+        execute(run, algo, prob, state, on_progress, should_stop)
+    except KeyboardInterrupt:
+        run.update(status="interrupted")
+        raise
+    except Exception as exc:
+        run.update(status="failed", error=f"{type(exc).__name__}: {exc}")
+        raise
+    finally:
+        if previous is signal.SIG_DFL:
+            signal.signal(signal.SIGTERM, previous)
+    done = not algo.has_next()
+    extra = {"slsqp": getattr(algo, "results", None)} if hasattr(algo, "results") else {}
+    run.update(status="completed" if done else "interrupted", **extra)
+    return run
+
+
+def _alive(pid):
+    if not pid:
+        return False
+    try:
+        os.kill(pid, 0)
+    except (ProcessLookupError, PermissionError):
+        return False
+    return True
