@@ -23,6 +23,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/moo bench problems/younesian2009.toml --memory-designs 100000
+	$(BIN)/moo bench problems/younesian2009.toml --front
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -13,7 +13,7 @@ from .dynamics.grid import FrequencyGrid, trapezoid_log_grid
 from .dynamics.metrics import evaluate_vehicle
 from .dynamics.response import modal_form
 from .dynamics.vehicle import stage_values
-from .evaluation import as_spec, evaluate
+from .evaluation import as_spec, evaluate, evaluate_arrays
 
 NAIVE_LINES = 1200  # a plain log-spaced grid converged to 0.1 % (DESIGN §6: 1 000–1 500)
 
@@ -129,3 +129,77 @@ def _lines_per_design(spec, X):
     xs = [c.at.x for c in spec.vehicle.contacts]
     grid = spec.analysis.grid(op.speed, (max(xs) - min(xs)) if spec.vehicle.delays else 0.0)(lam)
     return float(np.mean(np.sum(grid.w > 0, axis=1)))
+
+
+def reference_front(spec, points=20):
+    """Feasible non-dominated set of a full-factorial grid of ``points``^n_var designs
+    (log-spaced in ``log`` variables), evaluated in chunks. Returns (F, X, n_evaluated)."""
+    from .optimize import nondominated
+
+    axes = [np.geomspace(v.lower, v.upper, points) if v.log else np.linspace(v.lower, v.upper, points)
+            for v in spec.variables]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(axes))
+    F_all, X_all = [], []
+    for start in range(0, len(grid), 20_000):
+        X = grid[start:start + 20_000]
+        metrics, feasible, _ = evaluate_arrays(spec, X)
+        F = np.column_stack([metrics[o] for o in spec.objectives])[feasible]
+        keep = nondominated(F)
+        F_all.append(F[keep])
+        X_all.append(X[feasible][keep])
+    F, X = np.concatenate(F_all), np.concatenate(X_all)
+    keep = nondominated(F)
+    return F[keep], X[keep], len(grid)
+
+
+def normalised_hypervolume(F, ideal, nadir, reference=1.1):
+    from pymoo.indicators.hv import HV
+
+    scale = np.where(nadir > ideal, nadir - ideal, 1.0)
+    return float(HV(ref_point=np.full(F.shape[1], reference))((np.asarray(F) - ideal) / scale))
+
+
+def run_front_benchmark(problem, points=20, out=print):
+    """NSGA-II at its default budget against a dense-grid reference front.
+
+    Prints the hypervolume ratio (objectives normalised by the reference front's ideal
+    and nadir, reference point 1.1) and the evaluations needed to reach 99 %.
+    """
+    from .optimize import build, nondominated, run_generations
+    from .problem import SuspensionProblem
+
+    spec = as_spec(problem)
+    t0 = time.perf_counter()
+    F_ref, _, n_grid = reference_front(spec, points)
+    t_ref = time.perf_counter() - t0
+    ideal, nadir = F_ref.min(axis=0), F_ref.max(axis=0)
+    hv_ref = normalised_hypervolume(F_ref, ideal, nadir)
+
+    prob = SuspensionProblem(spec)
+    algo = build(spec.algorithm, prob)
+    archive = np.empty((0, len(spec.objectives)))
+    history = []
+
+    def on_generation(alg):
+        nonlocal archive
+        for X, metrics, feasible, _ in prob.drain():
+            F = np.column_stack([metrics[o] for o in spec.objectives])[feasible]
+            archive = np.concatenate([archive, F])
+        archive = archive[nondominated(archive)] if len(archive) else archive
+        history.append((alg.evaluator.n_eval, normalised_hypervolume(archive, ideal, nadir) if len(archive) else 0.0))
+
+    t1 = time.perf_counter()
+    run_generations(algo, on_generation)
+    t_run = time.perf_counter() - t1
+    ratio = history[-1][1] / hv_ref
+    reach = next((n for n, hv in history if hv >= 0.99 * hv_ref), None)
+    a = spec.algorithm
+    out(f"reference front: {points}^{len(spec.variables)} = {n_grid} grid designs, {len(F_ref)} on the "
+        f"feasible front, {t_ref:.0f} s; hypervolume {hv_ref:.4f}")
+    out(f"NSGA-II pop {a.pop}, gen {a.gen}, seed {a.seed}: {history[-1][0]} evaluations in {t_run:.1f} s, "
+        f"hypervolume {history[-1][1]:.4f} = {100 * ratio:.2f} % of the reference")
+    out(f"  99 % of the reference reached after {reach} evaluations" if reach else
+        "  99 % of the reference not reached")
+    return {"grid_designs": n_grid, "reference_points": len(F_ref), "hv_reference": hv_ref,
+            "hv_nsga2": history[-1][1], "ratio": ratio, "evaluations_to_99": reach,
+            "evaluations": history[-1][0]}

@@ -83,7 +83,11 @@ def cmd_bench(args):
         # BLAS reads its thread count when numpy loads: restart pinned to one core.
         os.environ.update(single)
         os.execv(sys.executable, [sys.executable, "-m", "moo.cli", *sys.argv[1:]])
-    from .bench import run_benchmark
+    from .bench import run_benchmark, run_front_benchmark
+
+    if args.front:
+        run_front_benchmark(args.problem, points=args.grid_points)
+        return 0
 
     run_benchmark(args.problem, designs=args.designs, naive_designs=args.naive_designs, seed=args.seed,
                   memory_designs=args.memory_designs)
@@ -233,6 +237,9 @@ def build_parser():
     b.add_argument("--designs", type=int, default=2000)
     b.add_argument("--naive-designs", type=int, default=40)
     b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--front", action="store_true",
+                   help="NSGA-II hypervolume against a dense full-factorial reference front")
+    b.add_argument("--grid-points", type=int, default=20, help="grid points per variable for --front")
     b.add_argument("--memory-designs", type=int, default=0,
                    help="also evaluate this many designs in one call and report peak memory")
     b.set_defaults(func=cmd_bench)

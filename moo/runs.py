@@ -321,6 +321,7 @@ def _progress(state):
 def execute(run, algorithm, problem, state, on_progress=None, should_stop=lambda: False):
     """The generation loop with its bookkeeping: log, front, checkpoint, manifest."""
     t0 = time.perf_counter() - state.elapsed
+    last_front = [-np.inf]
 
     def on_generation(alg):
         state.generation += 1
@@ -329,8 +330,11 @@ def execute(run, algorithm, problem, state, on_progress=None, should_stop=lambda
             _advance_state(state, problem, rows)
             state.log_length = run.append_rows(rows)
         state.elapsed = time.perf_counter() - t0
-        if state.front is not None:
+        # front.csv is a view of the checkpointed archive: refreshed at most once a second
+        # while running, and always after the last generation.
+        if state.front is not None and (state.elapsed - last_front[0] >= 1.0 or not alg.has_next()):
             run.write_front(state.front)
+            last_front[0] = state.elapsed
         run.save_checkpoint({"algorithm": alg, "state": state})
         run.update(progress=_progress(state), least_infeasible=_least(state))
         if on_progress:
@@ -425,6 +429,8 @@ def _drive(run, algo, prob, state, on_progress, should_stop):
         signal.signal(signal.SIGTERM, lambda *a: (_ for _ in ()).throw(KeyboardInterrupt()))
     try:
         execute(run, algo, prob, state, on_progress, should_stop)
+        if state.front is not None:
+            run.write_front(state.front)
     except KeyboardInterrupt:
         run.update(status="interrupted")
         raise
