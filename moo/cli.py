@@ -124,7 +124,15 @@ def cmd_run(args):
 
 
 def cmd_resume(args):
-    from .runs import resume_run
+    from .runs import RunStore, resume_run
+
+    if RunStore(args.runs_dir).open(args.id).kind == "sweep":
+        from .studies import sweep
+
+        run = sweep(None, None, None, None, workers=args.workers, dask=args.dask, root=args.runs_dir,
+                    sweep_id=args.id, on_progress=lambda d, t: sys.stderr.write(f"conditions {d}/{t} done\n"))
+        _print_sweep(run)
+        return 0
 
     run = resume_run(args.id, workers=args.workers, dask=args.dask, root=args.runs_dir,
                      on_progress=_progress_line)
@@ -163,8 +171,67 @@ def cmd_export(args):
     if args.format == "csv":
         sys.stdout.write(front.to_csv(index=False))
     else:
-        print(json.dumps({"run": run.manifest(), "front": json.loads(front.to_json(orient="records"))},
-                         indent=2))
+        # to_dict, not to_json: to_json rounds to 10 decimals (d = 0.0498650067 m, stresses to 1e-10 Pa)
+        print(json.dumps({"run": run.manifest(), "front": front.to_dict(orient="records")}, indent=2))
+    return 0
+
+
+def cmd_sweep(args):
+    from .studies import parse_values, sweep
+
+    try:
+        speeds = parse_values(args.speed, "speed") if args.speed else None
+        ecc = parse_values(args.eccentricity, "eccentricity") if args.eccentricity else None
+        classes = [int(c) for c in parse_values(args.track_class, "track-class")] if args.track_class else None
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    overrides = {"name": args.algorithm, "pop": args.pop, "gen": args.gen, "seed": args.seed}
+
+    def progress(done, total):
+        sys.stderr.write(f"conditions {done}/{total} done\n")
+        sys.stderr.flush()
+
+    run = sweep(args.problem, speeds, ecc, classes, overrides, workers=args.workers, dask=args.dask,
+                rule=args.design, name=args.name, root=args.runs_dir, on_progress=progress)
+    _print_sweep(run)
+    return 0
+
+
+def _print_sweep(run):
+    table = run.table("sweep.csv")
+    spec_vars = [c for c in table.columns if c in run.manifest().get("var_names", [])] or \
+        [c for c in ("c_p", "c_s", "d_p", "d_s") if c in table.columns]
+    cols = ["speed", "eccentricity", "track_class", "feasible", *spec_vars, "aw_max", "tau_peak_max"]
+    shown = table[cols].copy()
+    shown["tau_peak_max"] = shown["tau_peak_max"] * 1e-6
+    shown = shown.rename(columns={"speed": "speed [m/s]", "eccentricity": "e [m]", "track_class": "class",
+                                  "aw_max": "aw_max [m/s²]", "tau_peak_max": "tau_peak_max [MPa]"})
+    print(shown.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    m = run.manifest()
+    print(f"sweep {run.id} {m['status']}: {m.get('feasible_conditions', 0)}/{len(table)} conditions "
+          f"with a feasible design; stored in {run.folder}")
+
+
+def cmd_deviation(args):
+    from .report_text import deviation_tables
+    from .studies import deviation, parse_values
+
+    try:
+        sigmas = parse_values(args.sigma, "sigma")
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    study = deviation(args.id, design=args.design, sigmas=sigmas, root=args.runs_dir)
+    print(deviation_tables(study))
+    return 0
+
+
+def cmd_report(args):
+    from .reports import write_report
+    from .runs import RunStore
+
+    store = RunStore(args.runs_dir)
+    path = write_report(store.open(args.id or store.newest()), out_root=args.out)
+    print(path)
     return 0
 
 
@@ -215,6 +282,33 @@ def build_parser():
     rs.add_argument("id")
     _run_args(rs)
     rs.set_defaults(func=cmd_resume)
+
+    sw = sub.add_parser("sweep", help="re-optimize at every combination of operating conditions")
+    sw.add_argument("problem")
+    sw.add_argument("--speed", help="m/s: start:stop:step or a list, e.g. 15:55:5")
+    sw.add_argument("--eccentricity", help="m: start:stop:step or a list, e.g. 2,4,6")
+    sw.add_argument("--track-class", help="track classes, e.g. 4,5")
+    sw.add_argument("--algorithm", choices=("nsga2", "ga", "nsga3", "slsqp"))
+    sw.add_argument("--pop", type=int)
+    sw.add_argument("--gen", type=int)
+    sw.add_argument("--seed", type=int)
+    sw.add_argument("--design", default="knee", help="chosen design of a front: knee or best:<metric>")
+    sw.add_argument("--name", help="sweep id")
+    _run_args(sw)
+    sw.set_defaults(func=cmd_sweep)
+
+    dv = sub.add_parser("deviation", help="scale each parameter of a run's chosen design by σ")
+    dv.add_argument("id", help="run id")
+    dv.add_argument("--design", default="knee", help="knee, best:<metric>, a front row number, or baseline")
+    dv.add_argument("--sigma", default="0.5:1.5:0.1", help="scale factors, start:stop:step or a list")
+    dv.add_argument("--runs-dir", default=None)
+    dv.set_defaults(func=cmd_deviation)
+
+    rp = sub.add_parser("report", help="HTML report (figures, tables) of a run, sweep or deviation study")
+    rp.add_argument("id", nargs="?", help="run, sweep or deviation id (default: the newest)")
+    rp.add_argument("--out", default="reports", help="reports folder")
+    rp.add_argument("--runs-dir", default=None)
+    rp.set_defaults(func=cmd_report)
 
     ls = sub.add_parser("runs", help="table of the runs in the store")
     ls.add_argument("--runs-dir", default=None)

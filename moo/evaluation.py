@@ -125,3 +125,41 @@ def format_value(metric, value):
     shown, scale = DISPLAY.get(unit, (unit, 1.0))
     text = f"{value * scale:.4g}"
     return text if shown == "-" else f"{text} {shown}"
+
+
+def acceleration_psd(spec, design, f, weighting=None):
+    """Car-body acceleration PSDs of one design at every evaluation point.
+
+    Parameters
+    ----------
+    spec : ProblemSpec
+    design : dict or array_like
+        Variable name → value (SI), or a vector in ``[design]`` order.
+    f : array_like
+        Frequencies, Hz.
+    weighting : str, optional
+        "wk", "wd" or "wk-asymptotic" to apply |W(f)|²; None for unweighted.
+
+    Returns
+    -------
+    dict[str, ndarray]
+        Point name → S_a(f) in (m/s²)²/Hz.
+    """
+    from .dynamics.comfort import WEIGHTINGS
+    from .dynamics.grid import FrequencyGrid
+    from .dynamics.response import frequency_response
+    from .dynamics.vehicle import assemble
+
+    x = np.array([design[n] for n in spec.var_names]) if isinstance(design, dict) else np.asarray(design, float)
+    values = stage_values(spec.vehicle, {v.path: x[None, j] for j, v in enumerate(spec.variables)}, 1)
+    op = spec.operating
+    asm = assemble(spec.vehicle, values, op.speed, op.eccentricity)
+    f = np.asarray(f, dtype=float)
+    sp = op.spectrum()
+    H, _, _ = frequency_response(asm.M, asm.C, asm.K, asm.inputs, asm.delays, asm.point_rows,
+                                 np.zeros((len(asm.point_rows), len(asm.delays))),
+                                 FrequencyGrid(f, np.ones_like(f)))
+    S = np.abs(H[0]) ** 2 * sp.temporal_psd_hz(f, op.speed) * (2 * np.pi * f) ** 4
+    if weighting is not None:
+        S = S * WEIGHTINGS[weighting](f)
+    return dict(zip(spec.vehicle.points, S))

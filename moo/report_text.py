@@ -126,3 +126,27 @@ def _cell(spec, col, value):
         return f"{value:.5g}"
     scale = {"Pa": 1e-6, "m": 1e3}.get(metric_unit(col), 1.0)
     return f"{value * scale:.5g}"
+
+
+def deviation_tables(study):
+    """Seed-003 Tables 3–4 layout: per parameter, σ | acceleration | stress | feasibility."""
+    t = study.table("deviation.csv")
+    m = study.manifest()
+    design = ", ".join(f"{k} = {v:.4g}" for k, v in m["design"].items())
+    out = [f"deviation study {m['id']} of run {m['run']} ({m['design_rule']} design: {design})"]
+    for param, g in t.groupby("parameter", sort=False):
+        out += ["", f"{param}: value × σ, other parameters held",
+                f"  {'σ':>5s} {'value':>11s} {'aw_max [m/s²]':>14s} {'tau_rms_total_max [MPa]':>24s} "
+                f"{'tau_peak_max [MPa]':>19s}  feasible"]
+        for _, r in g.iterrows():
+            ok = "yes" if r["feasible"] in (True, "True") else f"no ({r['reason']})"
+            out.append(f"  {r['sigma']:5.2f} {r['value']:11.5g} {_num(r, 'aw_max', 1):>14s} "
+                       f"{_num(r, 'tau_rms_total_max', 1e-6):>24s} {_num(r, 'tau_peak_max', 1e-6):>19s}  {ok}")
+    return "\n".join(out)
+
+
+def _num(row, col, scale):
+    try:
+        return f"{float(row[col]) * scale:.4f}"
+    except (KeyError, TypeError, ValueError):
+        return "-"

@@ -68,12 +68,22 @@ def write_atomic(path, data):
     path = Path(path)
     data = data.encode() if isinstance(data, str) else data
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:  # an error or a polite kill mid-write leaves no temporary file
+        tmp.unlink(missing_ok=True)
+        raise
     _fsync_dir(path.parent)
+
+
+def _remove_temporaries(folder):
+    """Temporary files of atomic writes cut short by a hard kill (``.NAME.PID.tmp``)."""
+    for tmp in Path(folder).glob(".*.tmp"):
+        tmp.unlink(missing_ok=True)
 
 
 def _fsync_dir(folder):
@@ -166,7 +176,10 @@ class Run:
             os.fsync(fh.fileno())
 
     def save_checkpoint(self, state):
-        write_atomic(self.folder / "checkpoint.pkl", pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL))
+        # cloudpickle: pymoo's operators hold decorated local functions plain pickle refuses.
+        import cloudpickle
+
+        write_atomic(self.folder / "checkpoint.pkl", cloudpickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL))
 
     def load_checkpoint(self):
         path = self.folder / "checkpoint.pkl"
@@ -178,12 +191,30 @@ class Run:
     def write_front(self, df):
         write_atomic(self.folder / "front.csv", df.to_csv(index=False))
 
+    def write_table(self, name, df):
+        """A study table (``sweep.csv``, ``deviation.csv``) beside the manifest."""
+        write_atomic(self.folder / name, df.to_csv(index=False))
+
+    def table(self, name):
+        path = self.folder / name
+        if not path.exists():
+            return None
+        return pd.read_csv(path, keep_default_na=False, dtype={"reason": str})
+
+    @property
+    def kind(self):
+        return self.manifest().get("kind", "run")
+
 
 def _json_default(o):
     if isinstance(o, (np.integer,)):
         return int(o)
     if isinstance(o, (np.floating,)):
         return float(o)
+    if isinstance(o, np.bool_):
+        return bool(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
     raise TypeError(repr(o))
 
 
@@ -218,6 +249,27 @@ class RunStore:
         if not runs:
             raise RunError(f"no runs in {self.root}")
         return max(runs, key=lambda m: (m["created"], m["id"]))["id"]
+
+    def create_study(self, kind, base_id, manifest):
+        """A study folder (sweep or deviation) with its manifest; a free id is chosen."""
+        check_run_id(base_id)
+        self.root.mkdir(parents=True, exist_ok=True)
+        run_id, k = base_id, 1
+        while (self.root / run_id).exists():
+            k += 1
+            run_id = f"{base_id}-{k}"
+        tmp = self.root / f".creating-{run_id}-{os.getpid()}"
+        tmp.mkdir()
+        try:
+            manifest = {"id": run_id, "kind": kind, "created": _now(), "updated": _now(),
+                        "pid": os.getpid(), "versions": _versions(), **manifest}
+            write_atomic(tmp / "run.json", json.dumps(manifest, indent=2, default=_json_default))
+            os.replace(tmp, self.root / run_id)
+            _fsync_dir(self.root)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return Run(self.root / run_id)
 
     def create(self, spec, settings, backend_name, name=None):
         """A new run folder, complete (manifest, problem, log header) or not at all."""
@@ -400,6 +452,7 @@ def resume_run(run_id, workers=None, dask=None, root=None, on_progress=None, sho
         raise RunError(f"run {run_id!r} is still running (pid {m['pid']})")
     backend = make_backend(workers, dask)
     try:
+        _remove_temporaries(run.folder)
         spec = run.spec()
         settings = AlgorithmSettings(**m["algorithm"])
         checkpoint = run.load_checkpoint()
