@@ -117,19 +117,28 @@ class MultiStartSLSQP:
 
         p = self.problem
         span = p.xu - p.xl
+        seen = {}  # scipy asks for the objective and each constraint separately at the same u
 
         def evaluate(u):  # u in [0, 1]^n: well-scaled finite differences
-            out = {}
-            p._evaluate((p.xl + np.clip(u, 0, 1) * span)[None, :], out)
-            self.n_eval += 1
-            return out["F"][0, 0], out["G"][0]
+            x = (p.xl + np.clip(u, 0, 1) * span)[None, :]
+            key = p.to_physical(x).tobytes()  # nearby u (a few ulps apart) can be the same design
+            if key not in seen:
+                out = {}
+                p._evaluate(x, out)
+                self.n_eval += 1
+                seen[key] = (out["F"][0, 0], out["G"][0], bool(p.batches[-1][2][0]))
+            return seen[key]
 
         cons = [{"type": "ineq", "fun": (lambda u, j=j: -evaluate(u)[1][j])} for j in range(p.n_ieq_constr)]
         res = minimize(lambda u: evaluate(u)[0], (self.x0[self.n_gen] - p.xl) / span, method="SLSQP",
                        bounds=[(0, 1)] * p.n_var, constraints=cons,
                        options={"maxiter": self.maxiter, "ftol": 1e-9})
-        self.results.append({"x": p.xl + np.clip(res.x, 0, 1) * span, "success": bool(res.success),
-                             "message": str(res.message), "iterations": int(res.nit)})
+        f, _, feasible = evaluate(res.x)  # the start's result, as evaluated (and logged)
+        x = p.to_physical(p.xl + np.clip(res.x, 0, 1) * span)[0]
+        self.results.append({"design": dict(zip(p.var_names, map(float, x))),
+                             p.objective_names[0]: float(f), "feasible": feasible,
+                             "success": bool(res.success), "message": str(res.message),
+                             "iterations": int(res.nit)})
         self.n_gen += 1
 
 

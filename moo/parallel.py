@@ -73,7 +73,7 @@ class JoblibBackend:
                                             processes=True)
                 self.client = Client(self.cluster)
             else:
-                self.client = Client(address, timeout="10s")
+                self.client = Client(address, timeout="5s")
         except (OSError, TimeoutError) as exc:
             raise BackendError(f"--dask {address}: cannot reach the Dask scheduler ({exc})") from None
         if address != "local":

@@ -485,6 +485,8 @@ def _drive(run, algo, prob, state, on_progress, should_stop):
         if state.front is not None:
             run.write_front(state.front)
     except KeyboardInterrupt:
+        if state.front is not None:  # the throttled view may lag by up to a second
+            run.write_front(state.front)
         run.update(status="interrupted")
         raise
     except Exception as exc:

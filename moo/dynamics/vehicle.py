@@ -240,6 +240,8 @@ def static_state(asm):
     """
     n = asm.K.shape[0]
     q = np.linalg.solve(asm.K, np.broadcast_to(asm.gravity_load, (n, len(asm.gravity_load)))[..., None])[..., 0]
-    element_force = asm.element_stiffness * (q @ asm.element_rows.T)
-    contact_load = -asm.contact_stiffness * (q @ asm.contact_rows.T)
+    # einsum, not q @ rows.T: numpy takes another BLAS path for a single row, and a
+    # design must evaluate to the same bits alone or in a batch.
+    element_force = asm.element_stiffness * np.einsum("nm,em->ne", q, asm.element_rows)
+    contact_load = -asm.contact_stiffness * np.einsum("nm,em->ne", q, asm.contact_rows)
     return element_force, contact_load
