@@ -46,22 +46,30 @@ def termination(settings):
 
 
 class HypervolumeTracker:
-    """Hypervolume of the feasible non-dominated set, objectives normalised by the ideal
-    and nadir of the first generation that had feasible designs (DESIGN §7), reference
-    point 1.1 in every objective."""
+    """Hypervolume of the feasible non-dominated set during a run (DESIGN §7).
+
+    Objectives are normalised by the ideal and nadir of the first generation with
+    feasible designs; when that generation's front is a single point (no range to
+    normalise by), by the first generation whose front spans a range in every objective
+    (with one objective: whose feasible designs span a range). Reference point 1.1 in
+    every objective. 0 until a normalisation exists.
+    """
 
     def __init__(self, reference=1.1):
         self.reference, self.ideal, self.nadir = reference, None, None
 
-    def __call__(self, F, feasible):
-        F = np.asarray(F)[np.asarray(feasible, dtype=bool)]
-        if len(F) == 0:
-            return 0.0
+    def __call__(self, front, feasible=None):
+        """front: (n, n_obj) feasible non-dominated objectives so far; feasible: the
+        feasible objectives of the latest generation (used with one objective)."""
+        front = np.asarray(front, dtype=float)
         if self.ideal is None:
-            front = F[NonDominatedSorting().do(F, only_non_dominated_front=True)]
-            self.ideal, self.nadir = front.min(axis=0), front.max(axis=0)
-        scale = np.where(self.nadir > self.ideal, self.nadir - self.ideal, 1.0)
-        return float(HV(ref_point=np.full(F.shape[1], self.reference))((F - self.ideal) / scale))
+            span = front if front.shape[1] > 1 or feasible is None else np.asarray(feasible, dtype=float)
+            if len(span) and np.all(span.max(axis=0) > span.min(axis=0)):
+                self.ideal, self.nadir = span.min(axis=0), span.max(axis=0)
+        if self.ideal is None or not len(front):
+            return 0.0
+        Z = (front - self.ideal) / (self.nadir - self.ideal)
+        return float(HV(ref_point=np.full(front.shape[1], self.reference))(Z))
 
 
 def nondominated(F):

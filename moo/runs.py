@@ -20,6 +20,7 @@ fsync, ``os.replace``).
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import hashlib
 import io
@@ -175,6 +176,18 @@ class Run:
             fh.flush()
             os.fsync(fh.fileno())
 
+    @contextlib.contextmanager
+    def marking_failures(self):
+        """Mark the run ``interrupted`` (Ctrl-C, SIGTERM) or ``failed`` (with the error)."""
+        try:
+            yield self
+        except KeyboardInterrupt:
+            self.update(status="interrupted")
+            raise
+        except Exception as exc:
+            self.update(status="failed", error=f"{type(exc).__name__}: {exc}")
+            raise
+
     def save_checkpoint(self, state):
         # cloudpickle: pymoo's operators hold decorated local functions plain pickle refuses.
         import cloudpickle
@@ -250,8 +263,9 @@ class RunStore:
             raise RunError(f"no runs in {self.root}")
         return max(runs, key=lambda m: (m["created"], m["id"]))["id"]
 
-    def create_study(self, kind, base_id, manifest):
-        """A study folder (sweep or deviation) with its manifest; a free id is chosen."""
+    def _new_folder(self, base_id, files):
+        """A run folder with ``files`` (name → callable(run_id) → text), complete or not at
+        all: written in a hidden folder, then renamed. A taken id gets a suffix -2, -3, …"""
         check_run_id(base_id)
         self.root.mkdir(parents=True, exist_ok=True)
         run_id, k = base_id, 1
@@ -261,9 +275,8 @@ class RunStore:
         tmp = self.root / f".creating-{run_id}-{os.getpid()}"
         tmp.mkdir()
         try:
-            manifest = {"id": run_id, "kind": kind, "created": _now(), "updated": _now(),
-                        "pid": os.getpid(), "versions": _versions(), **manifest}
-            write_atomic(tmp / "run.json", json.dumps(manifest, indent=2, default=_json_default))
+            for name, text in files.items():
+                write_atomic(tmp / name, text(run_id))
             os.replace(tmp, self.root / run_id)
             _fsync_dir(self.root)
         except BaseException:
@@ -271,41 +284,38 @@ class RunStore:
             raise
         return Run(self.root / run_id)
 
+    def create_study(self, kind, base_id, manifest):
+        """A study folder (sweep or deviation) with its manifest."""
+        def text(run_id):
+            m = {"id": run_id, "kind": kind, "created": _now(), "updated": _now(), "pid": os.getpid(),
+                 "versions": _versions(), **manifest}
+            return json.dumps(m, indent=2, default=_json_default)
+
+        return self._new_folder(base_id, {"run.json": text})
+
     def create(self, spec, settings, backend_name, name=None):
-        """A new run folder, complete (manifest, problem, log header) or not at all."""
+        """A new run folder: manifest, exact problem, evaluation log header."""
         doc = problem_document(spec, settings)
-        text = _toml(doc)
+        problem_text = _toml(doc)
         stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%d-%H%M%S")
-        base = check_run_id(name) if name else check_run_id(f"{spec.name}-{stamp}-s{settings.seed}")
-        self.root.mkdir(parents=True, exist_ok=True)
-        run_id, k = base, 1
-        while (self.root / run_id).exists():
-            k += 1
-            run_id = f"{base}-{k}"
-        tmp = self.root / f".creating-{run_id}-{os.getpid()}"
-        tmp.mkdir()
-        try:
-            write_atomic(tmp / "problem.toml", text)
-            header = ",".join(["generation", *spec.var_names, *metric_names(spec.vehicle), "feasible", "reason"])
-            write_atomic(tmp / "evaluations.csv", header + "\n")
-            manifest = {
-                "id": run_id, "name": name or spec.name, "problem": spec.name, "problem_file": spec.file,
-                "status": "running", "created": _now(), "updated": _now(), "seed": settings.seed,
-                "algorithm": asdict(settings), "backend": backend_name, "versions": _versions(),
-                "problem_hash": hashlib.sha256(text.encode()).hexdigest(), "pid": os.getpid(),
-                "objectives": list(spec.objectives),
+        header = ",".join(["generation", *spec.var_names, *metric_names(spec.vehicle), "feasible", "reason"])
+
+        def manifest(run_id):
+            return json.dumps({
+                "id": run_id, "kind": "run", "name": name or spec.name, "problem": spec.name,
+                "problem_file": spec.file, "status": "running", "created": _now(), "updated": _now(),
+                "seed": settings.seed, "algorithm": asdict(settings), "backend": backend_name,
+                "versions": _versions(), "problem_hash": hashlib.sha256(problem_text.encode()).hexdigest(),
+                "pid": os.getpid(), "objectives": list(spec.objectives),
                 "constraints": [asdict(c) for c in spec.constraints],
                 "progress": {"generation": 0, "evaluations": 0, "feasible": 0, "hypervolume": 0.0,
                              "elapsed": 0.0},
                 "error": None,
-            }
-            write_atomic(tmp / "run.json", json.dumps(manifest, indent=2))
-            os.replace(tmp, self.root / run_id)
-            _fsync_dir(self.root)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
-        return Run(self.root / run_id)
+            }, indent=2)
+
+        return self._new_folder(name or f"{spec.name}-{stamp}-s{settings.seed}", {
+            "problem.toml": lambda _: problem_text, "evaluations.csv": lambda _: header + "\n",
+            "run.json": manifest})
 
 
 # ------------------------------------------------------------------ running
@@ -356,7 +366,7 @@ def _advance_state(state, problem, rows):
         F = pool[state.objectives].to_numpy(float)
         state.front = pool.iloc[optimize.nondominated(F)].reset_index(drop=True)
         state.hypervolume = state.tracker(state.front[state.objectives].to_numpy(float),
-                                          np.ones(len(state.front), bool))
+                                          feas[state.objectives].to_numpy(float))
     if len(feas) < len(rows):
         bad = rows[~rows["feasible"].to_numpy(bool)]
         v = _violation(problem, bad)
@@ -481,17 +491,12 @@ def _drive(run, algo, prob, state, on_progress, should_stop):
     if previous is signal.SIG_DFL:  # a polite kill marks the run interrupted
         signal.signal(signal.SIGTERM, lambda *a: (_ for _ in ()).throw(KeyboardInterrupt()))
     try:
-        execute(run, algo, prob, state, on_progress, should_stop)
-        if state.front is not None:
-            run.write_front(state.front)
-    except KeyboardInterrupt:
-        if state.front is not None:  # the throttled view may lag by up to a second
-            run.write_front(state.front)
-        run.update(status="interrupted")
-        raise
-    except Exception as exc:
-        run.update(status="failed", error=f"{type(exc).__name__}: {exc}")
-        raise
+        with run.marking_failures():
+            try:
+                execute(run, algo, prob, state, on_progress, should_stop)
+            finally:  # the throttled front view may lag by up to a second
+                if state.front is not None:
+                    run.write_front(state.front)
     finally:
         if previous is signal.SIG_DFL:
             signal.signal(signal.SIGTERM, previous)

@@ -150,18 +150,12 @@ def sweep(problem, speeds, eccentricities, track_classes, algorithm=None, worker
               condition_id(sid, v, e, c), str(store.root)) for v, e, c in conditions]
     sweep_run.update(status="running")
     done = 0
-    try:
+    with sweep_run.marking_failures():
         for _ in _map(_condition, tasks, workers, dask):
             done += 1
             sweep_run.update(progress={**sweep_run.manifest()["progress"], "conditions_done": done})
             if on_progress:
                 on_progress(done, len(tasks))
-    except KeyboardInterrupt:
-        sweep_run.update(status="interrupted")
-        raise
-    except Exception as exc:
-        sweep_run.update(status="failed", error=f"{type(exc).__name__}: {exc}")
-        raise
     table = sweep_table(store, sid, problem, conditions, rule)
     sweep_run.write_table("sweep.csv", table)
     sweep_run.update(status="completed", feasible_conditions=int(table["feasible"].sum()))

@@ -601,3 +601,16 @@ def test_write_atomic_leaves_no_temporary_files(tmp_path):
         write_atomic(target, 123)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file.json", "folder"]
     assert json.loads(target.read_text()) == {"three": 3}  # the old content survives a failed write
+
+
+def test_hypervolume_tracker_normalises_by_the_first_front_with_a_range():
+    from moo.optimize import HypervolumeTracker
+
+    hv = HypervolumeTracker()
+    assert hv(np.array([[1.0, 5.0]])) == 0.0  # a single point: nothing to normalise by yet
+    # The first front with a range sets ideal (1, 1) and nadir (3, 5): the front then
+    # covers 1.1² − (area above the staircase) in normalised units.
+    value = hv(np.array([[1.0, 5.0], [3.0, 1.0]]))
+    assert value == pytest.approx(1.1 * 0.1 + 0.1 * 1.1 - 0.1 * 0.1)
+    # Later fronts keep that normalisation: the ideal point alone fills 1.1².
+    assert hv(np.array([[1.0, 1.0]])) == pytest.approx(1.21)

@@ -300,3 +300,66 @@ def vehicle_rms(M, C, K, inputs, contact_rows, contact_stiffness, point_rows, el
     out = {k: np.sqrt(v.mean(axis=0)) for k, v in zip(names, parts)}
     out["per_sample"] = {k: np.sqrt(v) for k, v in zip(names, parts)}
     return out
+
+
+# ---------------------------------------------------------------- histories (reports)
+
+def simulate_histories(M, C, K, inputs, r, dt, displacement_rows, acceleration_rows):
+    """Periodic steady-state time histories of one design over one period of the input.
+
+    The state at the start of the period is solved for exactly, x₀ = (I − Φᴺ)⁻¹ x_N⁰
+    with x_N⁰ the state after one period from rest, so the histories carry no starting
+    transient (the design is "settled" however lightly damped it is). The input is
+    taken linear between samples (exact first-order-hold discretisation,
+    :func:`discretise_foh`). For plotting, dt = 1e-3 s over a 10 s period is enough:
+    500 Hz Nyquist against an 80 Hz analysis band, 10 000 steps.
+
+    Parameters
+    ----------
+    M, C, K : ndarray (m, m)
+        Mass (kg, kg·m²), damping (N·s/m) and stiffness (N/m) matrices of one design.
+    inputs : ndarray (m, n_in)
+        Force on the DOFs per metre of rail displacement under each contact, N/m.
+    r : ndarray (n_in, N)
+        One period of the rail inputs under every contact at t_n = n·dt, m (e.g. one
+        sample of :func:`track_inputs`).
+    dt : float
+        Time step, s.
+    displacement_rows : ndarray (n_d, m)
+        Outputs y = rows·q (e.g. element deflections δ, m).
+    acceleration_rows : ndarray (n_a, m)
+        Outputs y = rows·q̈ (e.g. car-body point accelerations, m/s²).
+
+    Returns
+    -------
+    t : ndarray (N,)
+        s, from 0.
+    displacement : ndarray (n_d, N)
+        Dynamic part (about the static equilibrium), units of the rows·q (m).
+    acceleration : ndarray (n_a, N)
+        m/s².
+    """
+    m, n_in = inputs.shape
+    r = np.atleast_2d(np.asarray(r, dtype=float))
+    N = r.shape[1]
+    Minv = np.linalg.inv(M)
+    A = np.block([[np.zeros((m, m)), np.eye(m)], [-Minv @ K, -Minv @ C]])
+    B = np.vstack([np.zeros((m, n_in)), Minv @ inputs])
+    if not np.linalg.eigvals(A).real.max() < 0:
+        raise ValueError("the system is not asymptotically stable: no periodic steady state")
+    phi, g0, g1 = discretise_foh(A, B, dt)
+    drive = g0 @ r + g1 @ np.roll(r, -1, axis=1)          # (n_x, N): Γ₀ u_n + Γ₁ u_{n+1}
+
+    def run(x0):
+        x = np.empty((len(A), N + 1))
+        x[:, 0] = x0
+        for n in range(N):
+            x[:, n + 1] = phi @ x[:, n] + drive[:, n]
+        return x
+
+    x_rest = run(np.zeros(len(A)))
+    x0 = np.linalg.solve(np.eye(len(A)) - np.linalg.matrix_power(phi, N), x_rest[:, N])
+    x = run(x0)[:, :N]
+    Da = np.asarray(acceleration_rows) @ B[m:]
+    Ca = np.asarray(acceleration_rows) @ A[m:]
+    return np.arange(N) * dt, np.asarray(displacement_rows) @ x[:m], Ca @ x + Da @ r
