@@ -914,6 +914,17 @@ def _plain_log(axis):
             lambda v, _: f"{v:g}" if v > 0 and round(v / 10 ** np.floor(np.log10(v))) in (2, 3, 5) else ""))
 
 
+def _stress_axis(ax, stresses, lim, limit):
+    """Draw the stress limit (MPa) and go logarithmic when the stresses span over 4×."""
+    if lim:
+        ax.axhline(lim, color="#d62728", ls="--", lw=1.4, label=f"limit {limit[0]} ≤ {lim:g} MPa")
+    ys = np.asarray(stresses, dtype=float)
+    ys = ys[np.isfinite(ys)]
+    if len(ys) and ys.max() / max(ys.min(), 1e-9) > 4:
+        ax.set_yscale("log")
+        _plain_log(ax.yaxis)
+
+
 def _deviation_report(run, page):
     m = run.manifest()
     spec = _source_spec(run)
@@ -956,13 +967,7 @@ def _deviation_report(run, page):
         a2.plot(s, tp, "-o", color=colours[i % 10], ms=4, label=label)
         any_bad = _mark_infeasible(a1, s, aw, feas, colours[i % 10]) | any_bad
         _mark_infeasible(a2, s, tp, feas, colours[i % 10])
-    if lim:
-        a2.axhline(lim, color="#d62728", ls="--", lw=1.4, label=f"limit {limit[0]} ≤ {lim:g} MPa")
-    tp_all = shown("tau_peak_max", table["tau_peak_max"])
-    tp_all = tp_all[np.isfinite(tp_all)]
-    if len(tp_all) and tp_all.max() / max(tp_all.min(), 1e-9) > 4:
-        a2.set_yscale("log")
-        _plain_log(a2.yaxis)
+    _stress_axis(a2, shown("tau_peak_max", table["tau_peak_max"]), lim, limit)
     a1.set_ylabel(metric_label("aw_max", long=False))
     a2.set_ylabel(metric_label("tau_peak_max", long=False))
     a1.set_title("Acceleration against deviation σ")
@@ -990,13 +995,7 @@ def _deviation_report(run, page):
             y = shown(metric, d[metric])
             a2.plot(s, y, "-o", color=c, ms=5, label=metric)
             _mark_infeasible(a2, s, y, feas, c)
-        if lim:
-            a2.axhline(lim, color="#d62728", ls="--", lw=1.4, label=f"limit {limit[0]} ≤ {lim:g} MPa")
-        ys = shown("tau_peak_max", d["tau_peak_max"])
-        ys = ys[np.isfinite(ys)]
-        if len(ys) and ys.max() / max(ys.min(), 1e-9) > 4:
-            a2.set_yscale("log")
-            _plain_log(a2.yaxis)
+        _stress_axis(a2, shown("tau_peak_max", d["tau_peak_max"]), lim, limit)
         values = d["value"].to_numpy(float)
         nominal_value = float(values[np.argmin(np.abs(s - 1))]) if len(s) else 0.0
         for ax in (a1, a2):
