@@ -150,22 +150,19 @@ class Run:
         return problem_from_dict(tomllib.loads(path.read_text()), str(path), Path.cwd())
 
     def evaluations(self):
-        return pd.read_csv(self.folder / "evaluations.csv", keep_default_na=False,
-                           dtype={"reason": str})
+        return _read_csv(self.folder / "evaluations.csv")
 
     def front(self):
         path = self.folder / "front.csv"
         if not path.exists():
             return None
-        return pd.read_csv(path, keep_default_na=False, dtype={"reason": str})
+        return _read_csv(path)
 
     # -- the log and the checkpoint
     def append_rows(self, df):
         """Append rows to evaluations.csv, fsynced; returns the file's new length (bytes)."""
-        buf = io.StringIO()
-        df.to_csv(buf, header=False, index=False)
         with open(self.folder / "evaluations.csv", "ab") as fh:
-            fh.write(buf.getvalue().encode())
+            fh.write(csv_text(df, header=False).encode())
             fh.flush()
             os.fsync(fh.fileno())
             return fh.tell()
@@ -189,10 +186,15 @@ class Run:
             raise
 
     def save_checkpoint(self, state):
-        # cloudpickle: pymoo's operators hold decorated local functions plain pickle refuses.
-        import cloudpickle
+        try:
+            data = pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+        except (pickle.PicklingError, AttributeError, TypeError):
+            # Some pymoo operators (GA's tournament) hold decorated local functions that
+            # plain pickle refuses; cloudpickle stores them by value (and is slower).
+            import cloudpickle
 
-        write_atomic(self.folder / "checkpoint.pkl", cloudpickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL))
+            data = cloudpickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+        write_atomic(self.folder / "checkpoint.pkl", data)
 
     def load_checkpoint(self):
         path = self.folder / "checkpoint.pkl"
@@ -202,21 +204,50 @@ class Run:
             return pickle.load(fh)
 
     def write_front(self, df):
-        write_atomic(self.folder / "front.csv", df.to_csv(index=False))
+        write_atomic(self.folder / "front.csv", csv_text(df))
 
     def write_table(self, name, df):
         """A study table (``sweep.csv``, ``deviation.csv``) beside the manifest."""
-        write_atomic(self.folder / name, df.to_csv(index=False))
+        write_atomic(self.folder / name, csv_text(df))
 
     def table(self, name):
         path = self.folder / name
         if not path.exists():
             return None
-        return pd.read_csv(path, keep_default_na=False, dtype={"reason": str})
+        return _read_csv(path)
 
     @property
     def kind(self):
         return self.manifest().get("kind", "run")
+
+
+def csv_text(df, header=True):
+    """CSV of a DataFrame, floats written with ``repr`` (exact round trip), NaN empty.
+
+    Several times faster than ``DataFrame.to_csv`` for the wide metric tables."""
+    import csv
+
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    if header:
+        writer.writerow(df.columns)
+    cols = []
+    for name in df.columns:
+        values = df[name].to_numpy()
+        if values.dtype.kind == "f":
+            cols.append(["" if v != v else repr(v) for v in values.tolist()])
+        else:
+            cols.append([str(v) for v in values.tolist()])
+    writer.writerows(zip(*cols))
+    return buf.getvalue()
+
+
+def _read_csv(path):
+    """A run-store table: numbers as floats (NaN where empty), ``reason`` as text."""
+    df = pd.read_csv(path, dtype={"reason": object})
+    if "reason" in df:
+        df["reason"] = df["reason"].astype(object).where(df["reason"].notna(), "").astype(str)
+    return df
 
 
 def _json_default(o):
