@@ -1,0 +1,41 @@
+"""moo evaluate / verify / metrics on the command line."""
+
+import json
+import math
+
+from moo import cli
+
+REQUIRED = """a_rms@front a_rms@centre a_rms@rear aw@front aw@centre aw@rear aw_max aw_ks
+wz@front wz@centre wz@rear tau_static_max@primary tau_static_max@secondary
+tau_dyn_max@primary tau_dyn_max@secondary tau_rms_total_max@primary
+tau_rms_total_max@secondary tau_peak_max@primary tau_peak_max@secondary
+tau_static_max tau_dyn_max tau_rms_total_max tau_peak_max travel_rms@primary
+travel_rms@secondary unloading_max spring_index@primary spring_index@secondary
+static_deflection@primary static_deflection@secondary""".split()
+
+
+def test_evaluate_json_has_every_metric_finite_in_si(capsys):
+    argv = ["evaluate", "problems/younesian2009.toml", "--set", "c_p=1.7e5", "--set", "c_s=1.5e5",
+            "--set", "d_p=0.053", "--set", "d_s=0.053", "--json"]
+    assert cli.main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) >= {"design", "operating", "metrics", "feasible", "reason"}
+    assert out["design"] == {"c_p": 1.7e5, "c_s": 1.5e5, "d_p": 0.053, "d_s": 0.053}
+    for name in REQUIRED:
+        assert math.isfinite(out["metrics"][name]), name
+    assert out["units"]["tau_peak_max"] == "Pa" and out["units"]["aw_max"] == "m/s²"
+    # DESIGN §6: the seed-003 optimum is infeasible on coach-20m at e = 2 m (618 MPa static).
+    assert out["metrics"]["tau_static_max@secondary"] > 600e6
+    assert out["feasible"] is False and "tau_peak_max" in out["reason"]
+
+
+def test_evaluate_table_shows_units_and_comfort_band(capsys):
+    assert cli.main(["evaluate", "problems/younesian2009.toml", "--speed", "30"]) == 0
+    out = capsys.readouterr().out
+    assert "speed 30 m/s" in out and "MPa" in out and "m/s²" in out and "ISO 2631:" in out
+
+
+def test_metrics_lists_units(capsys):
+    assert cli.main(["metrics", "problems/younesian2009.toml"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert any(line.split() == ["tau_peak_max", "Pa"] for line in lines)
