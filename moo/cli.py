@@ -9,6 +9,22 @@ import sys
 import numpy as np
 
 
+def _json(obj):
+    """Strict JSON: non-finite numbers (a non-physical design's metrics) become null."""
+    import math
+
+    def clean(o):
+        if isinstance(o, float) and not math.isfinite(o):
+            return None
+        if isinstance(o, dict):
+            return {k: clean(v) for k, v in o.items()}
+        if isinstance(o, (list, tuple)):
+            return [clean(v) for v in o]
+        return o
+
+    return json.dumps(clean(obj), indent=2, allow_nan=False)
+
+
 class UsageError(ValueError):
     """A command-line value that cannot be used (reported as ``error: …``, exit 2)."""
 
@@ -50,7 +66,7 @@ def cmd_evaluate(args):
     design = _set_pairs(args.set, spec)
     row = evaluate(spec, np.array([[design[n] for n in spec.var_names]])).iloc[0]
     if args.json:
-        print(json.dumps(evaluation_json(spec, row), indent=2))
+        print(_json(evaluation_json(spec, row)))
     else:
         print(evaluation_table(spec, row))
     return 0
@@ -156,8 +172,10 @@ def cmd_show(args):
     from .runs import RunStore
 
     store = RunStore(args.runs_dir)
-    run_id = args.id or store.newest()
-    print(run_summary(store.open(run_id), rows=args.rows))
+    run = store.open(args.id or store.newest(kinds=("run",)))
+    if run.kind != "run":
+        raise UsageError(f"{run.id} is a {run.kind}; `moo report {run.id}` shows it")
+    print(run_summary(run, rows=args.rows))
     return 0
 
 
@@ -165,6 +183,8 @@ def cmd_export(args):
     from .runs import RunStore
 
     run = RunStore(args.runs_dir).open(args.id)
+    if run.kind != "run":
+        raise UsageError(f"{run.id} is a {run.kind}; its table is in {run.folder}")
     front = run.front()
     if front is None:
         front = run.evaluations().iloc[:0]
@@ -172,7 +192,7 @@ def cmd_export(args):
         sys.stdout.write(front.to_csv(index=False))
     else:
         # to_dict, not to_json: to_json rounds to 10 decimals (d = 0.0498650067 m, stresses to 1e-10 Pa)
-        print(json.dumps({"run": run.manifest(), "front": front.to_dict(orient="records")}, indent=2))
+        print(_json({"run": run.manifest(), "front": front.to_dict(orient="records")}))
     return 0
 
 
@@ -199,8 +219,7 @@ def cmd_sweep(args):
 
 def _print_sweep(run):
     table = run.table("sweep.csv")
-    spec_vars = [c for c in table.columns if c in run.manifest().get("var_names", [])] or \
-        [c for c in ("c_p", "c_s", "d_p", "d_s") if c in table.columns]
+    spec_vars = [c for c in run.manifest().get("var_names", []) if c in table.columns]
     cols = ["speed", "eccentricity", "track_class", "feasible", *spec_vars, "aw_max", "tau_peak_max"]
     shown = table[cols].copy()
     shown["tau_peak_max"] = shown["tau_peak_max"] * 1e-6
@@ -348,7 +367,7 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (SpecError, UsageError, RunError, BackendError) as exc:
+    except (SpecError, UsageError, RunError, BackendError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

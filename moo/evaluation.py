@@ -57,8 +57,10 @@ def evaluate_arrays(spec, X, chunk=1000):
     X = design_matrix(spec, X)
     n = len(X)
     reasons = [[] for _ in range(n)]
-    # Out-of-range physical parameters are infeasible, evaluated at a safe stand-in value.
+    # Non-physical values are infeasible; they are evaluated at a stand-in design (to keep
+    # the batch whole) whose metrics are then blanked, so no row shows another's numbers.
     X_eval = X.copy()
+    nonphysical = np.zeros(n, dtype=bool)
     for j, v in enumerate(spec.variables):
         bad = ~np.isfinite(X[:, j]) | (X[:, j] <= 0)
         if v.path.endswith("coil.d"):
@@ -66,12 +68,16 @@ def evaluate_arrays(spec, X, chunk=1000):
             bad |= X[:, j] >= D
         for i in np.flatnonzero(bad):
             reasons[i].append(f"{v.name} = {X[i, j]:g} {v.unit} is not a physical value".replace("  ", " "))
-        X_eval[bad, j] = spec.default_design()[v.name]
+        X_eval[bad, j] = 0.5 * (v.lower + v.upper)
+        nonphysical |= bad
     values = stage_values(spec.vehicle, {v.path: X_eval[:, j] for j, v in enumerate(spec.variables)}, n)
     op = spec.operating
     metrics, valid, why = evaluate_vehicle(spec.vehicle, values, op.speed, op.eccentricity,
                                            op.spectrum(), spec.analysis, chunk=chunk)
-    for i in np.flatnonzero(~valid):
+    for k in metrics:
+        metrics[k][nonphysical] = np.nan
+    valid &= ~nonphysical
+    for i in np.flatnonzero(~valid & ~nonphysical):
         reasons[i].append(why[i])
     for c in spec.constraints:
         value = metrics[c.metric]

@@ -84,10 +84,12 @@ def knee_point(F):
     front's ideal and nadir, the point farthest from the line through the extremes; with
     more, the point nearest the ideal."""
     F = np.asarray(F, dtype=float)
-    if len(F) <= 2:
-        return int(np.argmin(F.sum(axis=1))) if len(F) else None
+    if not len(F):
+        return None
     lo, hi = F.min(axis=0), F.max(axis=0)
     Z = (F - lo) / np.where(hi > lo, hi - lo, 1.0)
+    if len(F) <= 2:
+        return int(np.argmin(Z.sum(axis=1)))
     if F.shape[1] != 2:
         return int(np.argmin(np.linalg.norm(Z, axis=1)))
     a, b = Z[np.argmin(Z[:, 0])], Z[np.argmin(Z[:, 1])]

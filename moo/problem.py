@@ -77,7 +77,8 @@ def objectives_and_constraints(metrics, reason, objective_names, limits):
     F = np.column_stack([metrics[o] for o in objective_names]).astype(float)
     G = np.empty((n, len(limits)))
     for j, (metric, limit, sign) in enumerate(limits):
-        G[:, j] = sign * (metrics[metric] / limit - 1.0)
+        # (value − limit)/|limit|: value/limit − 1 for positive limits, right-signed for any.
+        G[:, j] = sign * (metrics[metric] - limit) / abs(limit)
     # Physically rejected designs (not mere constraint violations) get the penalties.
     physical = np.array([_physical_reason(r) for r in reason], dtype=bool)
     physical |= ~np.all(np.isfinite(F), axis=1)
@@ -88,7 +89,8 @@ def objectives_and_constraints(metrics, reason, objective_names, limits):
 
 
 def _physical_reason(reason):
-    return any(part.startswith(("unstable", "singular", "non-finite")) or "not a physical value" in part
+    return any(part.startswith(("unstable", "singular", "non-finite", "no finite poles"))
+               or "not a physical value" in part
                for part in reason.split("; ") if part)
 
 

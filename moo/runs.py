@@ -174,6 +174,32 @@ class Run:
             os.fsync(fh.fileno())
 
     @contextlib.contextmanager
+    def locked(self):
+        """Hold ``.lock`` (created exclusively, holding our pid) while the run executes,
+        so two ``moo resume`` of one run cannot interleave; a stale lock is taken over."""
+        path = self.folder / ".lock"
+        for _ in range(2):
+            try:
+                fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+                break
+            except FileExistsError:
+                try:
+                    pid = int(path.read_text() or 0)
+                except (OSError, ValueError):
+                    pid = 0
+                if _alive(pid) and pid != os.getpid():
+                    raise RunError(f"run {self.id!r} is being executed by process {pid}") from None
+                path.unlink(missing_ok=True)
+        else:
+            raise RunError(f"run {self.id!r}: cannot take its lock {path}")
+        with os.fdopen(fd, "w") as fh:
+            fh.write(str(os.getpid()))
+        try:
+            yield self
+        finally:
+            path.unlink(missing_ok=True)
+
+    @contextlib.contextmanager
     def marking_failures(self):
         """Mark the run ``interrupted`` (Ctrl-C, SIGTERM) or ``failed`` (with the error)."""
         try:
@@ -287,17 +313,19 @@ class RunStore:
                     continue
         return out
 
-    def newest(self):
-        """Id of the most recently created run."""
-        runs = self.list()
+    def newest(self, kinds=None):
+        """Id of the most recently created run (of the given kinds: run, sweep, deviation)."""
+        runs = [m for m in self.list() if kinds is None or m.get("kind", "run") in kinds]
         if not runs:
-            raise RunError(f"no runs in {self.root}")
+            what = " or ".join(kinds) if kinds else "run"
+            raise RunError(f"no {what} in {self.root}")
         return max(runs, key=lambda m: (m["created"], m["id"]))["id"]
 
     def _new_folder(self, base_id, files):
         """A run folder with ``files`` (name → callable(run_id) → text), complete or not at
         all: written in a hidden folder, then renamed. A taken id gets a suffix -2, -3, …"""
         check_run_id(base_id)
+        base_id = base_id[:120]  # room for a -N suffix within the 128 characters of an id
         self.root.mkdir(parents=True, exist_ok=True)
         run_id, k = base_id, 1
         while (self.root / run_id).exists():
@@ -308,7 +336,10 @@ class RunStore:
         try:
             for name, text in files.items():
                 write_atomic(tmp / name, text(run_id))
-            os.replace(tmp, self.root / run_id)
+            try:
+                os.replace(tmp, self.root / run_id)
+            except OSError:
+                raise RunError(f"run id {run_id!r} was taken by another process; try again") from None
             _fsync_dir(self.root)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -474,7 +505,8 @@ def start_run(problem, algorithm=None, workers=None, dask=None, name=None, root=
         prob = SuspensionProblem(spec, backend)
         algo = optimize.build(settings, prob)  # validates the algorithm against the problem
         run = RunStore(root).create(spec, settings, backend.name, name)
-        return _drive(run, algo, prob, _State(list(spec.objectives)), on_progress, should_stop)
+        with run.locked():
+            return _drive(run, algo, prob, _State(list(spec.objectives)), on_progress, should_stop)
     finally:
         backend.close()
 
@@ -493,23 +525,28 @@ def resume_run(run_id, workers=None, dask=None, root=None, on_progress=None, sho
         raise RunError(f"run {run_id!r} is still running (pid {m['pid']})")
     backend = make_backend(workers, dask)
     try:
-        _remove_temporaries(run.folder)
-        spec = run.spec()
-        settings = AlgorithmSettings(**m["algorithm"])
-        checkpoint = run.load_checkpoint()
-        if checkpoint is None:  # killed before its first generation completed
-            run.cut_log(_header_length(run))
-            prob = SuspensionProblem(spec, backend)
-            algo, state = optimize.build(settings, prob), _State(list(spec.objectives))
-        else:
-            algo, state = checkpoint["algorithm"], checkpoint["state"]
-            prob = algo.problem
-            prob.backend = backend
-            run.cut_log(state.log_length)
-        run.update(status="running", pid=os.getpid(), error=None, backend=backend.name)
-        return _drive(run, algo, prob, state, on_progress, should_stop)
+        with run.locked():
+            return _resume_locked(run, m, backend, on_progress, should_stop)
     finally:
         backend.close()
+
+
+def _resume_locked(run, m, backend, on_progress, should_stop):
+    _remove_temporaries(run.folder)
+    spec = run.spec()
+    settings = AlgorithmSettings(**m["algorithm"])
+    checkpoint = run.load_checkpoint()
+    if checkpoint is None:  # killed before its first generation completed
+        run.cut_log(_header_length(run))
+        prob = SuspensionProblem(spec, backend)
+        algo, state = optimize.build(settings, prob), _State(list(spec.objectives))
+    else:
+        algo, state = checkpoint["algorithm"], checkpoint["state"]
+        prob = algo.problem
+        prob.backend = backend
+        run.cut_log(state.log_length)
+    run.update(status="running", pid=os.getpid(), error=None, backend=backend.name)
+    return _drive(run, algo, prob, state, on_progress, should_stop)
 
 
 def _header_length(run):
@@ -538,10 +575,17 @@ def _drive(run, algo, prob, state, on_progress, should_stop):
 
 
 def _alive(pid):
+    """Whether process ``pid`` exists and is not a zombie (a killed worker not yet reaped)."""
     if not pid:
         return False
     try:
         os.kill(pid, 0)
-    except (ProcessLookupError, PermissionError):
+    except ProcessLookupError:
         return False
-    return True
+    except PermissionError:  # exists, owned by someone else
+        return True
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return True

@@ -502,6 +502,14 @@ def problem_from_dict(data, file="<problem>", base_dir=None):
             if vname not in [v.name for v in variables]:
                 raise bt.error(vname, f"unknown design variable; expected one of {[v.name for v in variables]}")
             baseline[vname] = bt.number(vname, required=True)
+            var = next(v for v in variables if v.name == vname)
+            if baseline[vname] <= 0:
+                raise bt.error(vname, f"{baseline[vname]:g} {var.unit} is not a physical value (must be > 0)")
+            if var.path.endswith("coil.d"):
+                D = vehicle.stage(var.path.split(".")[0]).coil.coil_diameter
+                if baseline[vname] >= D:
+                    raise bt.error(vname, f"wire diameter {baseline[vname]:g} m is not smaller than the coil "
+                                          f"diameter {D:g} m")
         bt.done()
     algorithm = _algorithm(root.table("algorithm"), len(objectives))
     root.done()

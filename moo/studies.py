@@ -15,6 +15,7 @@ import re
 import numpy as np
 import pandas as pd
 
+from .dynamics.metrics import metric_names
 from .evaluation import as_spec, evaluate
 from .optimize import knee_point
 from .runs import RunError, RunStore, resume_run, start_run
@@ -42,10 +43,18 @@ def _tag(value):
 
 
 def condition_id(sweep_id, speed, eccentricity, track_class):
-    return f"{sweep_id}.v{_tag(speed)}-e{_tag(eccentricity)}-c{track_class}"
+    cls = "" if track_class is None else f"-c{track_class}"
+    return f"{sweep_id}.v{_tag(speed)}-e{_tag(eccentricity)}{cls}"
 
 
 # ------------------------------------------------------------------ choosing a design
+
+def check_rule(rule):
+    """A chosen-design rule: ``knee`` or ``best:<metric>``; ValueError otherwise."""
+    if rule != "knee" and not re.fullmatch(r"best:.+", str(rule)):
+        raise ValueError(f"--design {rule!r}: expected 'knee' or 'best:<metric>'")
+    return rule
+
 
 def choose(front, objectives, rule="knee"):
     """Row index of the chosen design of a front: ``knee`` (default) or ``best:<metric>``.
@@ -128,10 +137,16 @@ def sweep(problem, speeds, eccentricities, track_classes, algorithm=None, worker
         algorithm, rule = m["overrides"], m["rule"]
     else:
         spec = as_spec(problem)
+        check_rule(rule)
+        if rule.startswith("best:") and rule[5:] not in metric_names(spec.vehicle):
+            raise ValueError(f"--design {rule!r}: unknown metric {rule[5:]!r}")
+        if track_classes and spec.operating.track_preset is not None:
+            raise ValueError(f"--track-class: {spec.file} uses the track preset "
+                             f"{spec.operating.track_preset!r}, which has no classes to sweep")
+        classes = [int(c) for c in track_classes] if track_classes else [spec.operating.track_class]
         conditions = list(itertools.product(
             [float(v) for v in (speeds or [spec.operating.speed])],
-            [float(e) for e in (eccentricities or [spec.operating.eccentricity])],
-            [int(c) for c in (track_classes or [spec.operating.track_class])]))
+            [float(e) for e in (eccentricities or [spec.operating.eccentricity])], classes))
         for v, e, c in conditions:  # every condition valid before anything runs
             spec.with_operating(v, e, c)
         algorithm = {k: v for k, v in (algorithm or {}).items() if v is not None}
@@ -139,8 +154,14 @@ def sweep(problem, speeds, eccentricities, track_classes, algorithm=None, worker
         replace(spec.algorithm, **algorithm).validated()
         import datetime as _dt
         stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%d-%H%M%S")
-        sweep_run = store.create_study("sweep", name or f"sweep-{spec.name}-{stamp}", {
+        base = name or f"sweep-{spec.name}-{stamp}"
+        longest = max(len(condition_id(base + "-99", *c)) for c in conditions)
+        if longest > 128:
+            raise ValueError(f"sweep id {base!r} is too long: condition run ids would reach {longest} "
+                             f"characters (at most 128)")
+        sweep_run = store.create_study("sweep", base, {
             "problem": spec.name, "problem_file": str(problem), "status": "running",
+            "var_names": spec.var_names,
             "conditions": conditions, "overrides": algorithm, "rule": rule,
             "algorithm": {**vars(spec.algorithm), **algorithm},
             "progress": {"generation": 0, "evaluations": 0, "feasible": 0, "hypervolume": 0.0,
@@ -156,8 +177,8 @@ def sweep(problem, speeds, eccentricities, track_classes, algorithm=None, worker
             sweep_run.update(progress={**sweep_run.manifest()["progress"], "conditions_done": done})
             if on_progress:
                 on_progress(done, len(tasks))
-    table = sweep_table(store, sid, problem, conditions, rule)
-    sweep_run.write_table("sweep.csv", table)
+        table = sweep_table(store, sid, problem, conditions, rule)
+        sweep_run.write_table("sweep.csv", table)
     sweep_run.update(status="completed", feasible_conditions=int(table["feasible"].sum()))
     return sweep_run
 

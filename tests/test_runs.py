@@ -614,3 +614,15 @@ def test_hypervolume_tracker_normalises_by_the_first_front_with_a_range():
     assert value == pytest.approx(1.1 * 0.1 + 0.1 * 1.1 - 0.1 * 0.1)
     # Later fronts keep that normalisation: the ideal point alone fills 1.1².
     assert hv(np.array([[1.0, 1.0]])) == pytest.approx(1.21)
+
+
+def test_a_run_being_executed_is_locked(tmp_path):
+    from moo.runs import RunStore
+
+    run = start_run(NSGA, {"pop": 8, "gen": 2, "seed": 1}, root=tmp_path)
+    with run.locked():
+        (run.folder / ".lock").write_text("1")  # pid 1 is alive: another executor
+        with pytest.raises(RunError, match="being executed by process 1"):
+            with RunStore(tmp_path).open(run.id).locked():
+                pass
+    assert not (run.folder / ".lock").exists()

@@ -71,7 +71,8 @@ class Settings:
     def grid(self, speed, wheelbase_span):
         """The default pole-aware frequency grid, as a function of the poles.
 
-        ``resolution`` scales it: 2 halves every panel and doubles the lines per pole.
+        ``resolution`` scales it: 2 halves every panel and doubles the lines per pole
+        (6 sub-panel edges per refined pole at resolution 1).
         Panels are at most 0.1·f wide (÷ resolution) and, where the inputs are delayed,
         at most 1.5·v/span Hz: a panel then spans 1.5 periods of the delay ripple.
         """
@@ -79,7 +80,7 @@ class Settings:
         cap = 1.5 * speed / wheelbase_span / r if wheelbase_span > 0 else None
         edges = base_panel_edges(self.band, 0.1 / r, cap)
         return functools.partial(pole_aware_grid, self.band, base_edges=edges,
-                                 edges_per_pole=max(3, round(4 * r)), refined_poles=4 if r < 2 else 6,
+                                 edges_per_pole=max(4, round(6 * r)), refined_poles=4 if r < 2 else 6,
                                  order=4, reach=6.0)
 
 
@@ -202,6 +203,8 @@ def _evaluate_chunk(vehicle, values, speed, eccentricity, spectrum, settings, gr
     for i in range(n):
         if singular[i]:
             valid[i], reason[i] = False, "singular stiffness matrix (no static equilibrium)"
+        elif not np.isfinite(growth[i]):
+            valid[i], reason[i] = False, "no finite poles (singular or non-finite system matrices)"
         elif not growth[i] < 0:
             valid[i], reason[i] = False, f"unstable: pole at {growth[i]:+.3g} rad/s"
     finite = np.all([np.isfinite(a) for a in m.values()], axis=0)

@@ -1,8 +1,10 @@
 """Grid convergence: every metric within 0.1 % of a dense reference (DESIGN §6)."""
 
+import itertools
+
 import numpy as np
 import pytest
-from conftest import random_designs
+from conftest import DESIGN_BOUNDS, random_designs
 
 from moo.dynamics.grid import gauss_log_grid
 from moo.dynamics.metrics import Settings, evaluate_vehicle
@@ -25,7 +27,14 @@ def _max_rel(a, b):
 def test_default_grid_is_converged(vehicle, speed, track, request):
     veh = request.getfixturevalue(vehicle)
     sp = track_spectrum(*track)
-    vals = stage_values(veh, random_designs(250, seed=int(speed)), 250)
+    # Random designs plus the 16 corners of the design box (the lightest damping is
+    # where resonance peaks are narrowest).
+    designs = random_designs(250, seed=int(speed))
+    corners = np.array(list(itertools.product(*DESIGN_BOUNDS.values()))).T
+    designs = {k: np.concatenate([v, corners[j]]) for j, (k, v) in enumerate(designs.items())}
+    n = len(designs["primary.damping"])
+    assert list(designs) == list(DESIGN_BOUNDS)
+    vals = stage_values(veh, designs, n)
     settings = Settings()
     default, ok, _ = evaluate_vehicle(veh, vals, speed, 2.0, sp, settings)
     assert ok.all()
