@@ -101,7 +101,11 @@ def run_benchmark(problem, designs=2000, naive_designs=40, seed=0, repeat=3, mem
                "ratio_same_grid": fast_rate / same_rate, "max_rel_diff_vs_naive": diff,
                "max_rel_diff_same_grid": diff_same, "lines_per_design": lines,
                "metrics": len(df.columns) - len(spec.var_names) - 2}
+    calibration = _machine_calibration()
+    figures["eig_us_per_matrix"] = calibration
     out(f"problem {spec.name}: {designs} random designs, {figures['metrics']} metrics each, one core")
+    out(f"  machine: batched LAPACK eig of a 20x20 matrix {calibration:.0f} us "
+        f"(this shared machine varies; ~95 us when it is quiet)")
     out(f"  moo.evaluate (pole-aware grid, {lines:.0f} lines/design)  {fast_rate:9.0f} designs/s")
     out(f"  naive inv(Z) per line, plain grid {NAIVE_LINES} lines      {naive_rate:9.1f} designs/s   "
         f"ratio {fast_rate / naive_rate:6.1f}x   max rel diff {diff:.1e}")
@@ -117,6 +121,13 @@ def run_benchmark(problem, designs=2000, naive_designs=40, seed=0, repeat=3, mem
             f"(before: {before:.0f} MB), {figures['memory_designs_per_s']:.0f} designs/s, "
             f"{int(big['feasible'].sum())} feasible")
     return figures
+
+
+def _machine_calibration():
+    """Best-of-3 time of numpy.linalg.eig on 2 000 random 20×20 matrices, µs per matrix."""
+    A = np.random.default_rng(0).standard_normal((2000, 20, 20))
+    best, _ = _best_of(lambda: np.linalg.eig(A), 3)
+    return best / len(A) * 1e6
 
 
 def _lines_per_design(spec, X):

@@ -73,12 +73,12 @@ class Settings:
 
         ``resolution`` scales it: 2 halves every panel and doubles the lines per pole
         (6 sub-panel edges per refined pole at resolution 1).
-        Panels are at most 0.1·f wide (÷ resolution) and, where the inputs are delayed,
-        at most 1.5·v/span Hz: a panel then spans 1.5 periods of the delay ripple.
+        Panels are at most 0.12·f wide (÷ resolution) and, where the inputs are delayed,
+        at most 1.75·v/span Hz: a panel then spans 1.75 periods of the delay ripple.
         """
         r = self.resolution
-        cap = 1.5 * speed / wheelbase_span / r if wheelbase_span > 0 else None
-        edges = base_panel_edges(self.band, 0.1 / r, cap)
+        cap = 1.75 * speed / wheelbase_span / r if wheelbase_span > 0 else None
+        edges = base_panel_edges(self.band, 0.12 / r, cap)
         return functools.partial(pole_aware_grid, self.band, base_edges=edges,
                                  edges_per_pole=max(4, round(6 * r)), refined_poles=4 if r < 2 else 6,
                                  order=4, reach=6.0)
