@@ -17,14 +17,14 @@ install: $(STAMP)
 run: $(STAMP)
 	$(BIN)/moo run problems/younesian2009.toml
 	$(BIN)/moo show
-	$(BIN)/moo report
+	$(BIN)/moo report --kind run
 
 # The seed-003 study: the GA formulation re-optimized at 9 speeds x 3 eccentricities
 # x 2 track classes, on two processes, then its report.
 study: $(STAMP)
 	$(BIN)/moo sweep problems/younesian2009-ga.toml --speed 15:55:5 --eccentricity 2,4,6 \
 		--track-class 4,5 --workers 2
-	$(BIN)/moo report
+	$(BIN)/moo report --kind sweep
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -249,7 +249,8 @@ def cmd_report(args):
     from .runs import RunStore
 
     store = RunStore(args.runs_dir)
-    path = write_report(store.open(args.id or store.newest()), out_root=args.out)
+    run_id = args.id or store.newest(kinds=(args.kind,) if args.kind else None)
+    path = write_report(store.open(run_id), out_root=args.out)
     print(path)
     return 0
 
@@ -325,6 +326,8 @@ def build_parser():
 
     rp = sub.add_parser("report", help="HTML report (figures, tables) of a run, sweep or deviation study")
     rp.add_argument("id", nargs="?", help="run, sweep or deviation id (default: the newest)")
+    rp.add_argument("--kind", choices=("run", "sweep", "deviation"),
+                    help="without ID: the newest of this kind (default: the newest of any)")
     rp.add_argument("--out", default="reports", help="reports folder")
     rp.add_argument("--runs-dir", default=None)
     rp.set_defaults(func=cmd_report)
