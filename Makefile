@@ -14,8 +14,9 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
+# One BLAS thread: the evaluator's matrices are small; the work is in batching.
 run: $(STAMP)
-	$(BIN)/moo run problems/younesian2009.toml
+	OPENBLAS_NUM_THREADS=1 $(BIN)/moo run problems/younesian2009.toml
 	$(BIN)/moo show
 	$(BIN)/moo report --kind run
 

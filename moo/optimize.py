@@ -167,9 +167,3 @@ def build(settings, problem):
     algorithm = make_algorithm(settings, problem.n_obj)
     algorithm.setup(problem, termination=termination(settings), seed=settings.seed, verbose=False)
     return algorithm
-
-
-def evaluations_done(algorithm):
-    """Evaluations so far (pymoo's evaluator count, or the SLSQP counter)."""
-    ev = getattr(algorithm, "evaluator", None)
-    return ev.n_eval if ev is not None else algorithm.n_eval
