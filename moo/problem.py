@@ -89,7 +89,7 @@ def objectives_and_constraints(metrics, reason, objective_names, limits):
 
 
 def _physical_reason(reason):
-    return any(part.startswith(("unstable", "singular", "non-finite", "no finite poles"))
+    return any(part.startswith(("unstable", "singular", "non-finite"))
                or "not a physical value" in part
                for part in reason.split("; ") if part)
 

@@ -198,15 +198,15 @@ def _evaluate_chunk(vehicle, values, speed, eccentricity, spectrum, settings, gr
         m[f"unloading@{c.name}"] = unloading[:, j]
     m["unloading_max"] = unloading.max(axis=1)
 
-    valid = np.ones(n, dtype=bool)
     growth = np.where(np.isfinite(lam.real), lam.real, np.inf).max(axis=1)
-    for i in range(n):
+    valid = ~singular & (growth < 0)
+    for i in np.flatnonzero(~valid):  # only the rejected designs get a reason string
         if singular[i]:
-            valid[i], reason[i] = False, "singular stiffness matrix (no static equilibrium)"
+            reason[i] = "singular stiffness matrix (no static equilibrium)"
         elif not np.isfinite(growth[i]):
-            valid[i], reason[i] = False, "no finite poles (singular or non-finite system matrices)"
-        elif not growth[i] < 0:
-            valid[i], reason[i] = False, f"unstable: pole at {growth[i]:+.3g} rad/s"
+            reason[i] = "non-finite poles (singular or non-finite system matrices)"
+        else:
+            reason[i] = f"unstable: pole at {growth[i]:+.3g} rad/s"
     finite = np.all([np.isfinite(a) for a in m.values()], axis=0)
     for i in np.flatnonzero(valid & ~finite):
         bad = next(k for k, a in m.items() if not np.isfinite(a[i]))
