@@ -126,7 +126,7 @@ def cmd_run(args):
     from .runs import start_run
 
     overrides = {"name": args.algorithm, "pop": args.pop, "gen": args.gen, "seed": args.seed,
-                 "evaluations": args.evaluations}
+                 "evaluations": args.evaluations, "starts": args.starts}
     run = start_run(args.problem, overrides, workers=args.workers, dask=args.dask, name=args.name,
                     root=args.runs_dir, on_progress=_progress_line,
                     operating={"speed": args.speed, "eccentricity": args.eccentricity,
@@ -292,6 +292,7 @@ def build_parser():
     r.add_argument("--pop", type=int, help="population size (≥ 4)")
     r.add_argument("--gen", type=int, help="generations")
     r.add_argument("--evaluations", type=int, help="evaluation budget instead of generations")
+    r.add_argument("--starts", type=int, help="SLSQP: number of starting points")
     r.add_argument("--seed", type=int)
     r.add_argument("--name", help="run id (letters, digits, . _ -)")
     _operating_args(r)
@@ -373,6 +374,10 @@ def main(argv=None):
     except (SpecError, UsageError, RunError, BackendError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the store has marked the run interrupted
+        print("\ninterrupted: the run keeps its last checkpoint; `moo resume ID` continues it",
+              file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":
