@@ -11,7 +11,7 @@ import numpy as np
 
 from .dynamics.grid import FrequencyGrid, trapezoid_log_grid
 from .dynamics.metrics import evaluate_vehicle
-from .dynamics.response import modal_form
+from .dynamics.response import modal_form, state_matrix
 from .dynamics.vehicle import stage_values
 from .evaluation import as_spec, evaluate, evaluate_arrays
 
@@ -21,9 +21,7 @@ NAIVE_LINES = 1200  # a plain log-spaced grid converged to 0.1 % (DESIGN §6: 1 
 def naive_response(M, C, K, inputs, delays, outputs, feedthrough, grid, amplitude=None):
     """Reference: for each design and line form Z(ω), invert it, multiply out the outputs."""
     n = K.shape[0]
-    lam = np.linalg.eigvals(np.concatenate(  # poles, for stability and the grid only
-        [np.concatenate([np.zeros_like(K), np.broadcast_to(np.eye(M.shape[0]), K.shape)], 2),
-         np.concatenate([-np.linalg.solve(M, K), -np.linalg.solve(M, C)], 2)], 1))
+    lam = np.linalg.eigvals(state_matrix(M, C, K))  # poles, for stability and the grid only
     if callable(grid):
         grid = grid(lam)
     f = np.broadcast_to(grid.f, (n, np.shape(grid.f)[-1]))

@@ -9,7 +9,7 @@ import pandas as pd
 
 from .dynamics.metrics import evaluate_vehicle, metric_names, metric_unit
 from .dynamics.vehicle import stage_values
-from .spec import ProblemSpec, load_problem_spec
+from .spec import ProblemSpec, load_problem_spec, wire_diameter_limit
 
 
 def as_spec(problem, speed=None, eccentricity=None, track_class=None):
@@ -63,8 +63,8 @@ def evaluate_arrays(spec, X, chunk=1000):
     nonphysical = np.zeros(n, dtype=bool)
     for j, v in enumerate(spec.variables):
         bad = ~np.isfinite(X[:, j]) | (X[:, j] <= 0)
-        if v.path.endswith("coil.d"):
-            D = spec.vehicle.stage(v.path.split(".")[0]).coil.coil_diameter
+        D = wire_diameter_limit(spec.vehicle, v.path)
+        if D is not None:
             bad |= X[:, j] >= D
         for i in np.flatnonzero(bad):
             reasons[i].append(f"{v.name} = {X[i, j]:g} {v.unit} is not a physical value".replace("  ", " "))

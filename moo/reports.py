@@ -1077,6 +1077,13 @@ def _sweep_report(run, page):
         ax.scatter(x[~f], y[~f], marker=marker, s=75, facecolors="white", edgecolors=colour, linewidths=1.6,
                    zorder=6)
 
+    def grouped(ax, d, column, groups, variables, label):
+        """One colour per group (eccentricity or track class), one line style per variable."""
+        for i, g in enumerate(groups):
+            for j, v in enumerate(variables):
+                series(ax, d[d[column] == g], v, f"C{i}", label(v, g), markers[j % len(markers)],
+                       styles[j % len(styles)])
+
     def finish(ax, fig, var_list, name, title, caption):
         y = np.concatenate([p[0] for p in plotted]) if plotted else np.array([])
         bad = bool(plotted) and not np.concatenate([p[1] for p in plotted]).all()
@@ -1110,12 +1117,9 @@ def _sweep_report(run, page):
     if dp is not None or ds is not None:
         fig = _new_figure(9, 5)
         ax = fig.add_subplot()
-        d0 = table[table["track_class"] == ref_c]
         vs = [v for v in (dp, ds) if v is not None]
-        for i, e in enumerate(ecc):
-            for j, v in enumerate(vs):
-                series(ax, d0[d0["eccentricity"] == e], v, f"C{i}", f"{v.name}, e = {e:g} m",
-                       markers[j % len(markers)], styles[j % len(styles)])
+        grouped(ax, table[table["track_class"] == ref_c], "eccentricity", ecc, vs,
+                lambda v, e: f"{v.name}, e = {e:g} m")
         finish(ax, fig, vs, "sweep_diameters", "Optimal wire diameters against speed (seed 003 Fig. 11)",
                f"Optimal {' and '.join(v.name for v in vs)} against speed, one colour per eccentricity, track class "
                f"{ref_c}; hollow markers: no feasible design, the least infeasible shown.")
@@ -1123,11 +1127,8 @@ def _sweep_report(run, page):
     if dampings:
         fig = _new_figure(9, 5)
         ax = fig.add_subplot()
-        d0 = table[table["eccentricity"] == ref_e]
-        for i, c in enumerate(classes):
-            for j, v in enumerate(dampings):
-                series(ax, d0[d0["track_class"] == c], v, f"C{i}", f"{v.name}, track class {c}",
-                       markers[j % len(markers)], styles[j % len(styles)])
+        grouped(ax, table[table["eccentricity"] == ref_e], "track_class", classes, dampings,
+                lambda v, c: f"{v.name}, track class {c}")
         finish(ax, fig, dampings, "sweep_track", "Optimal dampings against speed per track class (seed 003 Fig. 12)",
                f"Optimal {' and '.join(v.name for v in dampings)} against speed, one colour per track class, "
                f"eccentricity {ref_e:g} m; hollow markers: no feasible design, the least infeasible shown.")

@@ -365,6 +365,13 @@ class ProblemSpec:
         return replace(self, operating=op)
 
 
+def wire_diameter_limit(vehicle, path):
+    """The coil diameter D (m) a variable at ``path`` must stay below, or None when the
+    path is not a wire diameter."""
+    stage, _, param = path.partition(".")
+    return vehicle.stage(stage).coil.coil_diameter if param == "coil.d" else None
+
+
 def _check_operating(op, vehicle, file, path):
     if not (isinstance(op.speed, float) and math.isfinite(op.speed) and op.speed > 0):
         raise SpecError(file, f"{path}.speed", f"must be > 0 m/s, got {op.speed!r}")
@@ -505,8 +512,8 @@ def problem_from_dict(data, file="<problem>", base_dir=None):
             var = next(v for v in variables if v.name == vname)
             if baseline[vname] <= 0:
                 raise bt.error(vname, f"{baseline[vname]:g} {var.unit} is not a physical value (must be > 0)")
-            if var.path.endswith("coil.d"):
-                D = vehicle.stage(var.path.split(".")[0]).coil.coil_diameter
+            D = wire_diameter_limit(vehicle, var.path)
+            if D is not None:
                 if baseline[vname] >= D:
                     raise bt.error(vname, f"wire diameter {baseline[vname]:g} m is not smaller than the coil "
                                           f"diameter {D:g} m")
