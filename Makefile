@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test bench study install clean
+.PHONY: run test bench study serve install clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -27,12 +27,25 @@ study: $(STAMP)
 		--track-class 4,5 --workers 2
 	$(BIN)/moo report --kind sweep
 
-test: $(STAMP)
+# The browser test drives Debian's Chromium (Playwright's own browser download cannot run here).
+CHROMIUM := /usr/bin/chromium
+$(CHROMIUM):
+	@command -v apt-get >/dev/null || { echo "make test needs Chromium at $(CHROMIUM) (Debian package chromium)"; exit 1; }
+	$(SUDO) apt-get install -y -q chromium || { $(SUDO) apt-get update -q && $(SUDO) apt-get install -y -q chromium; }
+
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+
+test: $(STAMP) $(CHROMIUM)
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)
 	$(BIN)/moo bench problems/younesian2009.toml --memory-designs 100000
 	$(BIN)/moo bench problems/younesian2009.toml --front
+	$(BIN)/moo bench --service
+
+# The design service on http://127.0.0.1:8000/ (Ctrl-C stops it; queued jobs wait for the next start).
+serve: $(STAMP)
+	$(BIN)/moo serve --workers 2
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -11,18 +11,9 @@ import numpy as np
 
 def _json(obj):
     """Strict JSON: non-finite numbers (a non-physical design's metrics) become null."""
-    import math
+    from .report_text import finite_json
 
-    def clean(o):
-        if isinstance(o, float) and not math.isfinite(o):
-            return None
-        if isinstance(o, dict):
-            return {k: clean(v) for k, v in o.items()}
-        if isinstance(o, (list, tuple)):
-            return [clean(v) for v in o]
-        return o
-
-    return json.dumps(clean(obj), indent=2, allow_nan=False)
+    return json.dumps(finite_json(obj), indent=2, allow_nan=False)
 
 
 class UsageError(ValueError):
@@ -103,6 +94,11 @@ def cmd_bench(args):
 
     if args.front:
         run_front_benchmark(args.problem, points=args.grid_points)
+        return 0
+    if args.service:
+        from .service.load import load_lines, service_benchmark
+
+        print("\n".join(load_lines(service_benchmark(clients=args.clients, requests=args.requests))))
         return 0
 
     run_benchmark(args.problem, designs=args.designs, naive_designs=args.naive_designs, seed=args.seed,
@@ -255,6 +251,17 @@ def cmd_report(args):
     return 0
 
 
+def cmd_serve(args):
+    import os
+
+    from .service.app import serve
+
+    serve(args.host, args.port, args.workers, args.runs_dir or os.environ.get("MOO_RUNS_DIR", "runs"),
+          args.dask, args.token or os.environ.get("MOO_TOKEN") or None, args.problems_dir, args.reports_dir,
+          args.stale_after)
+    return 0
+
+
 def _run_args(p):
     p.add_argument("--workers", type=int, help="evaluate each population in N chunks on N processes")
     p.add_argument("--dask", metavar="ADDR", help="Dask scheduler address, or 'local' for a LocalCluster")
@@ -349,6 +356,19 @@ def build_parser():
     ex.add_argument("--runs-dir", default=None)
     ex.set_defaults(func=cmd_export)
 
+    sv = sub.add_parser("serve", help="HTTP service and browser page: a job queue of runs and sweeps")
+    sv.add_argument("--host", default="127.0.0.1", help="address to bind (other than loopback needs --token)")
+    sv.add_argument("--port", type=int, default=8000)
+    sv.add_argument("--workers", type=int, default=1, help="worker processes: jobs executed at once")
+    sv.add_argument("--runs-dir", default=None, help="run store folder (default runs/, or $MOO_RUNS_DIR)")
+    sv.add_argument("--dask", metavar="ADDR", help="Dask scheduler the workers evaluate on")
+    sv.add_argument("--token", help="bearer token every /api call must carry (default $MOO_TOKEN)")
+    sv.add_argument("--problems-dir", default="problems", help="problem files offered (default problems/)")
+    sv.add_argument("--reports-dir", default="reports", help="reports folder (default reports/)")
+    sv.add_argument("--stale-after", type=float, default=30.0,
+                    help="seconds without heartbeat after which a running job is re-queued")
+    sv.set_defaults(func=cmd_serve)
+
     b = sub.add_parser("bench", help="evaluator speed against a naive per-line inverse")
     b.add_argument("problem", nargs="?", default="problems/younesian2009.toml")
     b.add_argument("--designs", type=int, default=2000)
@@ -357,6 +377,10 @@ def build_parser():
     b.add_argument("--front", action="store_true",
                    help="NSGA-II hypervolume against a dense full-factorial reference front")
     b.add_argument("--grid-points", type=int, default=20, help="grid points per variable for --front")
+    b.add_argument("--service", action="store_true",
+                   help="HTTP load test on loopback: status/front requests while a run executes")
+    b.add_argument("--clients", type=int, default=20, help="--service: concurrent clients")
+    b.add_argument("--requests", type=int, default=2000, help="--service: requests in all")
     b.add_argument("--memory-designs", type=int, default=0,
                    help="also evaluate this many designs in one call and report peak memory")
     b.set_defaults(func=cmd_bench)

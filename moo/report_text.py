@@ -9,6 +9,43 @@ from .dynamics.metrics import metric_names, metric_unit
 from .evaluation import format_value
 
 
+def finite_json(obj):
+    """``obj`` with non-finite floats (a non-physical design's metrics) as None: strict JSON."""
+    if isinstance(obj, float):
+        return obj if np.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite_json(v) for v in obj]
+    return obj
+
+
+def chosen_json(spec, front):
+    """The chosen design of a front and why (the knee rule of DESIGN §7), SI units."""
+    from .studies import choose
+
+    k = choose(front, list(spec.objectives), "knee")
+    if k is None:
+        return None
+    objs = list(spec.objectives)
+    if len(objs) == 1:
+        why = f"the design of least {objs[0]}"
+    elif len(objs) == 2:
+        why = ("knee point of the front: with each objective scaled to [0, 1] between the front's best "
+               "and worst values, the design farthest from the line joining the two extreme designs — "
+               "the one where improving either objective further costs most in the other")
+    else:
+        why = "the design nearest the ideal point, each objective scaled to [0, 1] over the front"
+    row = front.iloc[k]
+    out = {"index": k, "rule": "knee", "why": why,
+           "design": {v.name: float(row[v.name]) for v in spec.variables},
+           "objectives": {o: float(row[o]) for o in objs},
+           "constraints": {c.metric: float(row[c.metric]) for c in spec.constraints}}
+    if "aw_max" in row:
+        out["comfort"] = f"ISO 2631-1 Annex C: {comfort_band(float(row['aw_max']))}"
+    return finite_json(out)
+
+
 def _operating(spec):
     op = spec.operating
     return {"speed": op.speed, "eccentricity": op.eccentricity, "track": op.spectrum().label,

@@ -1200,3 +1200,21 @@ def write_report(run, out_root="reports"):
     path = folder / "index.html"
     write_atomic(path, page.render())
     return path
+
+
+def self_contained_report(run, out_root="reports"):
+    """The report of ``run`` as one HTML document (figures and tables inlined as data
+    URIs), written first if missing or older than the run's manifest."""
+    import base64
+
+    path = Path(out_root) / run.id / "index.html"
+    if not path.exists() or path.stat().st_mtime < run.manifest_path.stat().st_mtime:
+        path = write_report(run, out_root)
+    kinds = {"png": "image/png", "svg": "image/svg+xml", "csv": "text/csv"}
+
+    def inline(match):
+        attr, name, ext = match.groups()
+        data = base64.b64encode((path.parent / f"{name}.{ext}").read_bytes()).decode()
+        return f'{attr}="data:{kinds[ext]};base64,{data}"'
+
+    return re.sub(r'(src|href)="([A-Za-z0-9_.-]+)\.(png|svg|csv)"', inline, path.read_text())

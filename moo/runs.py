@@ -2,8 +2,9 @@
 
 Layout of one run, ``runs/<id>/``:
 
-- ``run.json``: id, status (running, completed, failed, interrupted), times, seed,
-  algorithm settings, package versions, problem hash, progress, error;
+- ``run.json``: id, status (queued, running, completed, failed, interrupted, cancelled),
+  times, seed, algorithm settings, package versions, problem hash, progress, error, and
+  for jobs of the service's queue a ``job`` record (queue order, workers, idempotency key);
 - ``problem.toml``: the exact problem, vehicle inlined, operating point and algorithm
   as used;
 - ``evaluations.csv``: every evaluated design (generation, variables, every metric,
@@ -12,7 +13,14 @@ Layout of one run, ``runs/<id>/``:
   cuts the file back to that length, so a kill at any moment leaves it consistent;
 - ``front.csv``: the feasible non-dominated set so far, with all metrics;
 - ``checkpoint.pkl``: the algorithm (its random generator included), the archive and
-  the log length after the last completed generation.
+  the log length after the last completed generation;
+- ``progress.jsonl``: one line per completed generation (the service's live events);
+- ``heartbeat``: time of the last sign of life of the worker executing a job;
+- ``cancel``: present when a cancel was asked; the run stops at the next generation.
+
+The queue: a job is a run-store entry with status ``queued``; workers take them in the
+order of ``job.queued_ns`` under ``runs/.queue.lock`` (an ``flock``), so a restart of the
+service loses nothing but the generation in flight.
 
 Every file but the log is replaced atomically (temporary file in the same folder,
 fsync, ``os.replace``).
@@ -30,6 +38,7 @@ import pickle
 import re
 import shutil
 import signal
+import threading
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -42,7 +51,7 @@ from .dynamics.metrics import metric_names
 from .evaluation import as_spec
 from .parallel import make_backend
 from .problem import SuspensionProblem
-from .spec import AlgorithmSettings, SpecError, problem_document, problem_from_dict
+from .spec import AlgorithmSettings, problem_document, problem_from_dict
 
 RUN_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")
 FINAL = ("completed",)
@@ -246,6 +255,65 @@ class Run:
     def kind(self):
         return self.manifest().get("kind", "run")
 
+    def evaluation_page(self, offset=0, limit=1000):
+        """Rows ``offset … offset+limit-1`` of the evaluation log and its total row count.
+
+        Reads complete lines only: a generation being appended is not half-shown."""
+        path = self.folder / "evaluations.csv"
+        picked, total = [], 0
+        with open(path, "rb") as fh:
+            header = fh.readline()
+            for line in fh:
+                if not line.endswith(b"\n"):
+                    break
+                if offset <= total < offset + limit:
+                    picked.append(line)
+                total += 1
+        df = _read_csv(io.BytesIO(header + b"".join(picked)))
+        return df, total
+
+    # -- the progress log (one JSON line per generation)
+    def append_progress(self, progress):
+        with open(self.folder / "progress.jsonl", "ab") as fh:
+            fh.write((json.dumps(progress) + "\n").encode())
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    def progress_lines(self, offset=0):
+        """(progress records appended since byte ``offset``, the new offset)."""
+        try:
+            with open(self.folder / "progress.jsonl", "rb") as fh:
+                fh.seek(offset)
+                data = fh.read()
+        except FileNotFoundError:
+            return [], offset
+        end = data.rfind(b"\n") + 1
+        return [json.loads(line) for line in data[:end].splitlines()], offset + end
+
+    def cut_progress(self, generation):
+        """Drop the progress lines after ``generation`` (those of generations a resume redoes)."""
+        lines, _ = self.progress_lines()
+        kept = "".join(json.dumps(p) + "\n" for p in lines if p["generation"] <= generation)
+        write_atomic(self.folder / "progress.jsonl", kept)
+
+    # -- job control
+    def beat(self):
+        """Record a sign of life of the process executing this job."""
+        write_atomic(self.folder / "heartbeat", json.dumps({"pid": os.getpid(), "time": time.time()}))
+
+    def heartbeat_age(self):
+        """Seconds since the last heartbeat (infinite if there is none)."""
+        try:
+            return time.time() - json.loads((self.folder / "heartbeat").read_text())["time"]
+        except (OSError, ValueError, KeyError):
+            return float("inf")
+
+    def request_cancel(self):
+        write_atomic(self.folder / "cancel", _now())
+
+    def cancel_requested(self):
+        return (self.folder / "cancel").exists()
+
 
 def csv_text(df, header=True):
     """CSV of a DataFrame, floats written with ``repr`` (exact round trip), NaN empty.
@@ -346,16 +414,18 @@ class RunStore:
             raise
         return Run(self.root / run_id)
 
-    def create_study(self, kind, base_id, manifest):
-        """A study folder (sweep or deviation) with its manifest."""
+    def create_study(self, kind, base_id, manifest, files=None):
+        """A study folder (sweep or deviation) with its manifest (and ``files``)."""
         def text(run_id):
             m = {"id": run_id, "kind": kind, "created": _now(), "updated": _now(), "pid": os.getpid(),
                  "versions": _versions(), **manifest}
+            if m.get("job") is None:
+                m.pop("job", None)
             return json.dumps(m, indent=2, default=_json_default)
 
-        return self._new_folder(base_id, {"run.json": text})
+        return self._new_folder(base_id, {**(files or {}), "run.json": text})
 
-    def create(self, spec, settings, backend_name, name=None):
+    def create(self, spec, settings, backend_name, name=None, status="running", job=None):
         """A new run folder: manifest, exact problem, evaluation log header."""
         doc = problem_document(spec, settings)
         problem_text = _toml(doc)
@@ -365,19 +435,175 @@ class RunStore:
         def manifest(run_id):
             return json.dumps({
                 "id": run_id, "kind": "run", "name": name or spec.name, "problem": spec.name,
-                "problem_file": spec.file, "status": "running", "created": _now(), "updated": _now(),
+                "problem_file": spec.file, "status": status, "created": _now(), "updated": _now(),
                 "seed": settings.seed, "algorithm": asdict(settings), "backend": backend_name,
                 "versions": _versions(), "problem_hash": hashlib.sha256(problem_text.encode()).hexdigest(),
                 "pid": os.getpid(), "objectives": list(spec.objectives),
                 "constraints": [asdict(c) for c in spec.constraints],
                 "progress": {"generation": 0, "evaluations": 0, "feasible": 0, "hypervolume": 0.0,
                              "elapsed": 0.0},
-                "error": None,
+                "error": None, **({"job": job} if job else {}),
             }, indent=2)
 
         return self._new_folder(name or f"{spec.name}-{stamp}-s{settings.seed}", {
             "problem.toml": lambda _: problem_text, "evaluations.csv": lambda _: header + "\n",
             "run.json": manifest})
+
+
+# ------------------------------------------------------------------ the job queue
+
+QUEUE_LIMIT = 1000
+ENDED = ("completed", "failed", "cancelled")
+
+
+class QueueFull(RunError):
+    """The queue holds its maximum number of waiting jobs."""
+
+
+class IdempotencyConflict(RunError):
+    """An idempotency key sent again with a different request."""
+
+
+class JobStateError(RunError):
+    """A job control (cancel, resume) that the job's status does not allow."""
+
+
+@contextlib.contextmanager
+def _queue_lock(root):
+    import fcntl
+
+    root.mkdir(parents=True, exist_ok=True)
+    with open(root / ".queue.lock", "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _jobs(store, status=None):
+    return [m for m in store.list() if "job" in m and (status is None or m["status"] == status)]
+
+
+def enqueue(store, create, workers=None, idempotency_key=None, request_hash=None, limit=None):
+    """Add a job to the queue; ``create(job)`` makes its folder (status ``queued``).
+
+    Returns ``(run, created)``: with an ``idempotency_key`` already used by the same
+    request, the existing job and False. Raises QueueFull or IdempotencyConflict."""
+    limit = QUEUE_LIMIT if limit is None else limit
+    with _queue_lock(store.root):
+        jobs = _jobs(store)
+        if idempotency_key is not None:
+            for m in jobs:
+                if m["job"].get("idempotency_key") == idempotency_key:
+                    if m["job"].get("request_hash") != request_hash:
+                        raise IdempotencyConflict(
+                            f"idempotency key {idempotency_key!r} was used for job {m['id']!r} with a "
+                            f"different request")
+                    return store.open(m["id"]), False
+        waiting = sum(m["status"] == "queued" for m in jobs)
+        if waiting >= limit:
+            raise QueueFull(f"the queue holds {waiting} waiting jobs (at most {limit}); try again later")
+        job = {"queued_ns": time.time_ns(), "workers": workers, "idempotency_key": idempotency_key,
+               "request_hash": request_hash, "restarts": 0}
+        return create(job), True
+
+
+def submit_run(spec, algorithm=None, name=None, workers=None, idempotency_key=None, request_hash=None,
+               root=None):
+    """Queue a run of ``spec`` for the service's workers, validated as :func:`start_run`
+    validates (algorithm settings, algorithm against problem). Returns ``(run, created)``."""
+    from .parallel import SerialBackend
+
+    settings = replace(spec.algorithm, **{k: v for k, v in (algorithm or {}).items() if v is not None})
+    settings.validated()
+    optimize.build(settings, SuspensionProblem(spec, SerialBackend()))
+    store = RunStore(root)
+    return enqueue(store, lambda job: store.create(spec, settings, "pending", name, status="queued", job=job),
+                   workers, idempotency_key, request_hash)
+
+
+@contextlib.contextmanager
+def service_lock(root):
+    """Held by the one ``moo serve`` of a run store for its lifetime (freed by any death)."""
+    import fcntl
+
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    fh = open(root / ".service.lock", "a")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        fh.close()
+        raise RunError(f"another `moo serve` is serving the run store {root}") from None
+    try:
+        yield
+    finally:
+        fh.close()
+
+
+def claim_next(store):
+    """Take the oldest queued job (status → running, pid → this process), or None."""
+    with _queue_lock(store.root):
+        queued = _jobs(store, "queued")
+        if not queued:
+            return None
+        m = min(queued, key=lambda m: (m["job"]["queued_ns"], m["id"]))
+        run = store.open(m["id"])
+        run.update(status="running", pid=os.getpid(), started=_now())
+        run.beat()
+        return run
+
+
+def cancel_job(store, run_id):
+    """Cancel a job: a queued one at once, a running one at its next generation boundary."""
+    with _queue_lock(store.root):
+        run = store.open(run_id)
+        status = run.manifest()["status"]
+        if status == "queued" or (status == "interrupted"):
+            run.request_cancel()
+            return run.update(status="cancelled")
+        if status == "running":
+            run.request_cancel()
+            return run.manifest()
+        raise JobStateError(f"run {run_id!r} is {status}; only queued, running or interrupted runs can be "
+                            f"cancelled")
+
+
+def requeue_job(store, run_id):
+    """Put a cancelled, interrupted or failed job back at the end of the queue; it resumes
+    from its checkpoint."""
+    with _queue_lock(store.root):
+        run = store.open(run_id)
+        m = run.manifest()
+        if m["status"] not in ("cancelled", "interrupted", "failed"):
+            raise JobStateError(f"run {run_id!r} is {m['status']}; only cancelled, interrupted or failed "
+                                f"runs can be resumed")
+        if sum(j["status"] == "queued" for j in _jobs(store)) >= QUEUE_LIMIT:
+            raise QueueFull(f"the queue holds {QUEUE_LIMIT} waiting jobs; try again later")
+        (run.folder / "cancel").unlink(missing_ok=True)
+        job = {**m.get("job", {"workers": None, "restarts": 0}), "queued_ns": time.time_ns()}
+        return run.update(status="queued", error=None, job=job)
+
+
+def recover_jobs(store, stale_after=30.0):
+    """Re-queue the jobs a dead worker left: status running with its process gone or its
+    heartbeat older than ``stale_after`` seconds, or interrupted (a worker stopped by a
+    signal). Marked ``interrupted`` first, then queued in their old place; they resume
+    from their checkpoints. Returns the ids re-queued."""
+    out = []
+    with _queue_lock(store.root):
+        for m in _jobs(store):
+            run = store.open(m["id"])
+            stale = m["status"] == "running" and (
+                not _alive(m.get("pid")) or run.heartbeat_age() > stale_after)
+            if stale:
+                run.update(status="interrupted", error="worker stopped (stale heartbeat)")
+            if stale or m["status"] == "interrupted":
+                job = {**m["job"], "restarts": m["job"].get("restarts", 0) + 1}
+                run.update(status="queued", job=job)
+                out.append(m["id"])
+    return out
 
 
 # ------------------------------------------------------------------ running
@@ -461,6 +687,7 @@ def execute(run, algorithm, problem, state, on_progress=None, should_stop=lambda
             last_front[0] = state.elapsed
         run.save_checkpoint({"algorithm": alg, "state": state})
         run.update(progress=_progress(state), least_infeasible=_least(state))
+        run.append_progress(_progress(state))
         if on_progress:
             on_progress(_progress(state))
 
@@ -511,11 +738,14 @@ def start_run(problem, algorithm=None, workers=None, dask=None, name=None, root=
         backend.close()
 
 
-def resume_run(run_id, workers=None, dask=None, root=None, on_progress=None, should_stop=lambda: False):
+def resume_run(run_id, workers=None, dask=None, root=None, on_progress=None, should_stop=lambda: False,
+               stopped="interrupted"):
     """Continue an interrupted, failed or killed run from its last checkpoint.
 
     The algorithm's random generator is restored from the checkpoint, so the run ends
-    with exactly the result an uninterrupted run would have reached.
+    with exactly the result an uninterrupted run would have reached. A queued job starts
+    here too (it has no checkpoint yet). ``stopped`` is the status when ``should_stop``
+    ends the run early.
     """
     run = RunStore(root).open(run_id)
     m = run.manifest()
@@ -526,12 +756,12 @@ def resume_run(run_id, workers=None, dask=None, root=None, on_progress=None, sho
     backend = make_backend(workers, dask)
     try:
         with run.locked():
-            return _resume_locked(run, m, backend, on_progress, should_stop)
+            return _resume_locked(run, m, backend, on_progress, should_stop, stopped)
     finally:
         backend.close()
 
 
-def _resume_locked(run, m, backend, on_progress, should_stop):
+def _resume_locked(run, m, backend, on_progress, should_stop, stopped):
     _remove_temporaries(run.folder)
     spec = run.spec()
     settings = AlgorithmSettings(**m["algorithm"])
@@ -545,8 +775,9 @@ def _resume_locked(run, m, backend, on_progress, should_stop):
         prob = algo.problem
         prob.backend = backend
         run.cut_log(state.log_length)
+    run.cut_progress(state.generation)
     run.update(status="running", pid=os.getpid(), error=None, backend=backend.name)
-    return _drive(run, algo, prob, state, on_progress, should_stop)
+    return _drive(run, algo, prob, state, on_progress, should_stop, stopped)
 
 
 def _header_length(run):
@@ -554,8 +785,9 @@ def _header_length(run):
         return len(fh.readline())
 
 
-def _drive(run, algo, prob, state, on_progress, should_stop):
-    previous = signal.getsignal(signal.SIGTERM)
+def _drive(run, algo, prob, state, on_progress, should_stop, stopped="interrupted"):
+    main = threading.current_thread() is threading.main_thread()  # only it may set handlers
+    previous = signal.getsignal(signal.SIGTERM) if main else None
     if previous is signal.SIG_DFL:  # a polite kill marks the run interrupted
         signal.signal(signal.SIGTERM, lambda *a: (_ for _ in ()).throw(KeyboardInterrupt()))
     try:
@@ -570,7 +802,7 @@ def _drive(run, algo, prob, state, on_progress, should_stop):
             signal.signal(signal.SIGTERM, previous)
     done = not algo.has_next()
     extra = {"slsqp": getattr(algo, "results", None)} if hasattr(algo, "results") else {}
-    run.update(status="completed" if done else "interrupted", **extra)
+    run.update(status="completed" if done else stopped, **extra)
     return run
 
 

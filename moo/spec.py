@@ -387,8 +387,11 @@ def _check_operating(op, vehicle, file, path):
                         str(exc)) from None
 
 
-def problem_from_dict(data, file="<problem>", base_dir=None):
-    """Validate a parsed problem TOML document (vehicle by path or inline table)."""
+def problem_from_dict(data, file="<problem>", base_dir=None, confine_to=None):
+    """Validate a parsed problem TOML document (vehicle by path or inline table).
+
+    With ``confine_to`` (a folder), a vehicle path must lie inside it (the service's
+    inline problems may read ``problems/`` and nothing else)."""
     base_dir = Path(base_dir if base_dir is not None else Path(file).parent)
     root = _Table(data, file)
     name = root.string("name", Path(str(file)).stem)
@@ -396,6 +399,10 @@ def problem_from_dict(data, file="<problem>", base_dir=None):
     vraw = root.raw("vehicle", required=True)
     if isinstance(vraw, str):
         vfile = base_dir / vraw
+        if confine_to is not None and not vfile.resolve().is_relative_to(Path(confine_to).resolve()):
+            raise root.error("vehicle", f"vehicle file {vraw!r} lies outside {str(confine_to)!r}; expected "
+                                        f"a path inside it (such as 'vehicles/coach-20m.toml') or an "
+                                        f"inline table")
         if not vfile.exists():
             raise root.error("vehicle", f"vehicle file {str(vfile)!r} not found")
         vehicle = load_vehicle(vfile)
@@ -548,6 +555,11 @@ def _unknown_metric(name, known):
     close = difflib.get_close_matches(name, known, n=3)
     hint = f" (did you mean {', '.join(close)}?)" if close else ""
     return f"unknown metric {name!r}{hint}; `moo metrics PROBLEM.toml` lists the {len(known)} metrics"
+
+
+def problem_files(folder):
+    """The problem files of a folder (``*.toml`` at its top level; vehicles live below)."""
+    return sorted(p for p in Path(folder).glob("*.toml") if p.is_file())
 
 
 def load_problem_spec(path):

@@ -12,13 +12,17 @@ from __future__ import annotations
 import itertools
 import re
 
+import os
+
 import numpy as np
 import pandas as pd
+import tomli_w
 
 from .dynamics.metrics import metric_names
 from .evaluation import as_spec, evaluate
 from .optimize import knee_point
-from .runs import RunError, RunStore, resume_run, start_run
+from .runs import RunError, RunStore, enqueue, resume_run, start_run
+from .spec import problem_document
 
 
 def parse_values(text, name):
@@ -104,7 +108,7 @@ def _condition(args):
 
 
 def sweep(problem, speeds, eccentricities, track_classes, algorithm=None, workers=1, dask=None,
-          rule="knee", name=None, root=None, on_progress=None, sweep_id=None):
+          rule="knee", name=None, root=None, on_progress=None, sweep_id=None, should_stop=lambda: False):
     """Re-optimize at every combination of operating conditions.
 
     Parameters
@@ -121,6 +125,8 @@ def sweep(problem, speeds, eccentricities, track_classes, algorithm=None, worker
         Chosen design of multi-objective fronts: ``knee`` or ``best:<metric>``.
     sweep_id : str, optional
         Resume this sweep (its finished conditions are kept).
+    should_stop : callable, optional
+        Checked as each condition ends; True stops the sweep there (status ``cancelled``).
 
     Returns
     -------
@@ -128,44 +134,15 @@ def sweep(problem, speeds, eccentricities, track_classes, algorithm=None, worker
         The sweep's folder; its ``sweep.csv`` has one row per condition.
     """
     store = RunStore(root)
-    if sweep_id is not None:
-        sweep_run = store.open(sweep_id)
-        m = sweep_run.manifest()
-        if m.get("kind") != "sweep":
-            raise RunError(f"{sweep_id!r} is not a sweep")
-        problem, conditions = m["problem_file"], [tuple(c) for c in m["conditions"]]
-        algorithm, rule = m["overrides"], m["rule"]
-    else:
-        spec = as_spec(problem)
-        check_rule(rule)
-        if rule.startswith("best:") and rule[5:] not in metric_names(spec.vehicle):
-            raise ValueError(f"--design {rule!r}: unknown metric {rule[5:]!r}")
-        if track_classes and spec.operating.track_preset is not None:
-            raise ValueError(f"--track-class: {spec.file} uses the track preset "
-                             f"{spec.operating.track_preset!r}, which has no classes to sweep")
-        classes = [int(c) for c in track_classes] if track_classes else [spec.operating.track_class]
-        conditions = list(itertools.product(
-            [float(v) for v in (speeds or [spec.operating.speed])],
-            [float(e) for e in (eccentricities or [spec.operating.eccentricity])], classes))
-        for v, e, c in conditions:  # every condition valid before anything runs
-            spec.with_operating(v, e, c)
-        algorithm = {k: v for k, v in (algorithm or {}).items() if v is not None}
-        from dataclasses import replace
-        replace(spec.algorithm, **algorithm).validated()
-        import datetime as _dt
-        stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%d-%H%M%S")
-        base = name or f"sweep-{spec.name}-{stamp}"
-        longest = max(len(condition_id(base + "-99", *c)) for c in conditions)
-        if longest > 128:
-            raise ValueError(f"sweep id {base!r} is too long: condition run ids would reach {longest} "
-                             f"characters (at most 128)")
-        sweep_run = store.create_study("sweep", base, {
-            "problem": spec.name, "problem_file": str(problem), "status": "running",
-            "var_names": spec.var_names,
-            "conditions": conditions, "overrides": algorithm, "rule": rule,
-            "algorithm": {**vars(spec.algorithm), **algorithm},
-            "progress": {"generation": 0, "evaluations": 0, "feasible": 0, "hypervolume": 0.0,
-                         "elapsed": 0.0, "conditions_done": 0, "conditions": len(conditions)}})
+    if sweep_id is None:
+        sweep_id = plan_sweep(problem, speeds, eccentricities, track_classes, algorithm, rule, name, root).id
+    sweep_run = store.open(sweep_id)
+    m = sweep_run.manifest()
+    if m.get("kind") != "sweep":
+        raise RunError(f"{sweep_id!r} is not a sweep")
+    problem = m["problem_file"] or str(sweep_run.folder / "problem.toml")  # None: stored inline
+    conditions = [tuple(c) for c in m["conditions"]]
+    algorithm, rule = m["overrides"], m["rule"]
     sid = sweep_run.id
     tasks = [(str(problem), {"speed": v, "eccentricity": e, "track_class": c}, algorithm,
               condition_id(sid, v, e, c), str(store.root)) for v, e, c in conditions]
@@ -177,10 +154,65 @@ def sweep(problem, speeds, eccentricities, track_classes, algorithm=None, worker
             sweep_run.update(progress={**sweep_run.manifest()["progress"], "conditions_done": done})
             if on_progress:
                 on_progress(done, len(tasks))
+            if done < len(tasks) and should_stop():
+                sweep_run.update(status="cancelled")
+                return sweep_run
         table = sweep_table(store, sid, problem, conditions, rule)
         sweep_run.write_table("sweep.csv", table)
     sweep_run.update(status="completed", feasible_conditions=int(table["feasible"].sum()))
     return sweep_run
+
+
+def plan_sweep(problem, speeds, eccentricities, track_classes, algorithm=None, rule="knee", name=None,
+               root=None, status="running", job=None):
+    """Validate a sweep and create its folder (every condition checked before anything runs).
+
+    ``problem`` is a problem file or a ProblemSpec; a spec is stored in the sweep's folder
+    as ``problem.toml`` (vehicle inlined) for its conditions to read. ``status="queued"``
+    with a ``job`` record makes it a job of the service's queue. Returns the Run."""
+    store = RunStore(root)
+    spec = as_spec(problem)
+    check_rule(rule)
+    if rule.startswith("best:") and rule[5:] not in metric_names(spec.vehicle):
+        raise ValueError(f"--design {rule!r}: unknown metric {rule[5:]!r}")
+    if track_classes and spec.operating.track_preset is not None:
+        raise ValueError(f"--track-class: {spec.file} uses the track preset "
+                         f"{spec.operating.track_preset!r}, which has no classes to sweep")
+    classes = [int(c) for c in track_classes] if track_classes else [spec.operating.track_class]
+    conditions = list(itertools.product(
+        [float(v) for v in (speeds or [spec.operating.speed])],
+        [float(e) for e in (eccentricities or [spec.operating.eccentricity])], classes))
+    for v, e, c in conditions:  # every condition valid before anything runs
+        spec.with_operating(v, e, c)
+    algorithm = {k: v for k, v in (algorithm or {}).items() if v is not None}
+    from dataclasses import replace
+    replace(spec.algorithm, **algorithm).validated()
+    import datetime as _dt
+    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%d-%H%M%S")
+    base = name or f"sweep-{spec.name}-{stamp}"
+    longest = max(len(condition_id(base + "-99", *c)) for c in conditions)
+    if longest > 128:
+        raise ValueError(f"sweep id {base!r} is too long: condition run ids would reach {longest} "
+                         f"characters (at most 128)")
+    inline = not isinstance(problem, (str, os.PathLike))
+    files = {"problem.toml": lambda _: tomli_w.dumps(problem_document(spec, spec.algorithm))} if inline else {}
+    sweep_run = store.create_study("sweep", base, {
+        "problem": spec.name, "problem_file": None if inline else str(problem), "status": status,
+        "var_names": spec.var_names,
+        "conditions": conditions, "overrides": algorithm, "rule": rule,
+        "algorithm": {**vars(spec.algorithm), **algorithm}, "job": job,
+        "progress": {"generation": 0, "evaluations": 0, "feasible": 0, "hypervolume": 0.0,
+                     "elapsed": 0.0, "conditions_done": 0, "conditions": len(conditions)}}, files)
+    return sweep_run
+
+
+def submit_sweep(spec, speeds, eccentricities, track_classes, algorithm=None, rule="knee", name=None,
+                 workers=None, idempotency_key=None, request_hash=None, root=None):
+    """Queue a sweep for the service's workers. Returns ``(run, created)``."""
+    store = RunStore(root)
+    return enqueue(store, lambda job: plan_sweep(spec, speeds, eccentricities, track_classes, algorithm, rule,
+                                                 name, root, status="queued", job=job),
+                   workers, idempotency_key, request_hash)
 
 
 def _map(fn, tasks, workers, dask):

@@ -1,0 +1,92 @@
+"""The service's worker processes: started, watched, restarted, stopped.
+
+Each worker is a child process that dies with the server (Linux parent-death signal), so
+a killed server leaves no job executing; at the next start their jobs, whose worker is
+gone, are re-queued and resume from their checkpoints.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import threading
+
+from ..runs import RunStore, recover_jobs
+
+
+def _die_with_parent():
+    """In the child, before exec: SIGKILL when the parent thread ends (prctl PR_SET_PDEATHSIG)."""
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)
+    except OSError:
+        pass  # not Linux: the worker still stops when it sees it is orphaned
+
+
+class WorkerPool:
+    """``count`` worker processes on the run store ``root``.
+
+    Parameters
+    ----------
+    root : path
+        Run store.
+    count : int
+        Worker processes (jobs executed at once).
+    dask : str, optional
+        Scheduler address the workers evaluate on.
+    stale_after : float
+        Seconds without heartbeat after which a running job counts as abandoned.
+    """
+
+    def __init__(self, root, count=1, dask=None, stale_after=30.0):
+        self.store = RunStore(root)
+        self.count, self.dask, self.stale_after = count, dask, stale_after
+        self.procs = []
+        self.recovered = []
+        self._stop = threading.Event()
+        self._ready = threading.Event()
+        self._thread = None
+
+    def _spawn(self):
+        cmd = [sys.executable, "-m", "moo.service.worker", "--runs-dir", str(self.store.root)]
+        if self.dask:
+            cmd += ["--dask", self.dask]
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+        return subprocess.Popen(cmd, env=env, preexec_fn=_die_with_parent)
+
+    def start(self):
+        """Re-queue the jobs a previous server left, then start the workers."""
+        self.recovered = recover_jobs(self.store, self.stale_after)
+        self._thread = threading.Thread(target=self._supervise, name="moo-workers", daemon=True)
+        self._thread.start()
+        self._ready.wait(30)
+        return self
+
+    def _supervise(self):
+        # The workers are spawned from this thread: their parent-death signal follows it.
+        self.procs = [self._spawn() for _ in range(self.count)]
+        self._ready.set()
+        while not self._stop.wait(1.0):
+            try:
+                for i, proc in enumerate(self.procs):
+                    if proc.poll() is not None:  # crashed or killed: its job goes back to the queue
+                        recover_jobs(self.store, self.stale_after)
+                        self.procs[i] = self._spawn()
+                recover_jobs(self.store, self.stale_after)
+            except Exception as exc:  # keep supervising: the workers depend on this thread
+                sys.stderr.write(f"moo serve: worker supervision: {type(exc).__name__}: {exc}\n")
+        for proc in self.procs:  # a polite stop: running jobs are marked interrupted
+            proc.terminate()
+        for proc in self.procs:
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+    def stop(self):
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()

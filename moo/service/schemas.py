@@ -1,0 +1,75 @@
+"""Request bodies of the HTTP API and their limits (validated before anything runs)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt, StrictStr, field_validator, \
+    model_validator
+
+from ..runs import RUN_ID
+from ..spec import ALGORITHMS
+
+MAX_POP = 10_000
+MAX_GEN = 100_000
+MAX_TOML_BYTES = 1 << 20  # inline problem, 1 MiB
+MAX_BODY_BYTES = 2 << 20  # any request body
+
+
+class _Job(BaseModel):
+    """What a run and a sweep share: the problem, the algorithm, the job's identity."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    problem: StrictStr | None = Field(None, max_length=200, description="a problem file of problems/")
+    problem_toml: StrictStr | None = Field(None, description="an inline problem (TOML, at most 1 MiB)")
+    algorithm: Literal[ALGORITHMS] | None = None
+    pop: StrictInt | None = Field(None, ge=4, le=MAX_POP, description="population size")
+    gen: StrictInt | None = Field(None, ge=1, le=MAX_GEN, description="generations")
+    seed: StrictInt | None = Field(None, ge=0, le=2**32 - 1)
+    workers: StrictInt | None = Field(None, ge=1, le=64, description="processes evaluating each population")
+    name: StrictStr | None = Field(None, pattern=RUN_ID.pattern, description="run id (a safe folder name)")
+    idempotency_key: StrictStr | None = Field(None, min_length=1, max_length=200)
+
+    @field_validator("problem_toml")
+    @classmethod
+    def _small(cls, text):
+        if text is not None and len(text.encode()) > MAX_TOML_BYTES:
+            raise ValueError(f"inline problem of {len(text.encode())} bytes; at most {MAX_TOML_BYTES} (1 MiB)")
+        return text
+
+    @field_validator("name")
+    @classmethod
+    def _no_dots(cls, name):
+        if name is not None and ".." in name:
+            raise ValueError("a run id may not contain '..'")
+        return name
+
+    @model_validator(mode="after")
+    def _one_problem(self):
+        if (self.problem is None) == (self.problem_toml is None):
+            raise ValueError("give exactly one of 'problem' (a file of problems/) and 'problem_toml'")
+        return self
+
+    def algorithm_overrides(self):
+        return {"name": self.algorithm, "pop": self.pop, "gen": self.gen, "seed": self.seed}
+
+
+class RunRequest(_Job):
+    """``POST /api/runs``: one optimization, optionally at another operating point."""
+
+    speed: StrictFloat | StrictInt | None = Field(None, gt=0, description="m/s")
+    eccentricity: StrictFloat | StrictInt | None = Field(None, description="m, car-body CG forward positive")
+    track_class: StrictInt | None = None
+
+
+Values = StrictStr | list[StrictFloat | StrictInt] | None
+
+
+class SweepRequest(_Job):
+    """``POST /api/sweeps``: as ``moo sweep``; values as 'start:stop:step', '2,4,6' or a list."""
+
+    speed: Values = Field(None, description="m/s")
+    eccentricity: Values = Field(None, description="m")
+    track_class: Values = None
+    design: StrictStr = Field("knee", max_length=100, description="'knee' or 'best:<metric>'")

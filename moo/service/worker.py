@@ -1,0 +1,84 @@
+"""A job worker process: takes queued jobs in order and executes them, with a heartbeat.
+
+Started by :class:`moo.service.pool.WorkerPool` as ``python -m moo.service.worker``; it
+holds nothing a kill could lose but the generation in flight.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import threading
+import time
+
+from ..runs import RunStore, claim_next, resume_run
+
+HEARTBEAT_PERIOD = 2.0  # s
+
+
+class _Heartbeat:
+    """Beat the job's heartbeat file every HEARTBEAT_PERIOD seconds while it executes."""
+
+    def __init__(self, run):
+        self.run, self.stop = run, threading.Event()
+        self.thread = threading.Thread(target=self._loop, daemon=True)
+
+    def _loop(self):
+        while not self.stop.wait(HEARTBEAT_PERIOD):
+            try:
+                self.run.beat()
+            except OSError:
+                pass  # a full disk or a removed folder: the job itself will report it
+
+    def __enter__(self):
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.stop.set()
+        self.thread.join()
+
+
+def execute_job(store, run, dask=None):
+    """Execute a claimed job (a run or a sweep) to its end, its cancel or its failure."""
+    m = run.manifest()
+    workers = (m.get("job") or {}).get("workers")
+    with _Heartbeat(run):
+        try:
+            if m.get("kind") == "sweep":
+                from ..studies import sweep
+
+                sweep(None, None, None, None, workers=workers or 1, dask=dask, root=store.root,
+                      sweep_id=run.id, should_stop=run.cancel_requested)
+            else:
+                resume_run(run.id, workers=workers, dask=dask, root=store.root,
+                           should_stop=run.cancel_requested, stopped="cancelled")
+        except Exception as exc:  # the run is marked failed; the worker goes on with the next job
+            if run.manifest()["status"] == "running":
+                run.update(status="failed", error=f"{type(exc).__name__}: {exc}")
+    return run.id
+
+
+def work_once(store, dask=None):
+    """Take and execute the oldest queued job; its id, or None if the queue is empty."""
+    run = claim_next(store)
+    return None if run is None else execute_job(store, run, dask)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m moo.service.worker")
+    p.add_argument("--runs-dir", required=True)
+    p.add_argument("--dask", default=None)
+    args = p.parse_args(argv)
+    store, parent = RunStore(args.runs_dir), os.getppid()
+    try:
+        while os.getppid() == parent:  # an orphaned worker stops (its jobs are re-queued)
+            if work_once(store, args.dask) is None:
+                time.sleep(0.25)
+    except KeyboardInterrupt:  # SIGTERM during a job: it is marked interrupted, re-queued at start
+        pass
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

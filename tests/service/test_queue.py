@@ -1,0 +1,82 @@
+"""The job queue in the run store: order, recovery of abandoned jobs, cancel flags.
+
+References: the order jobs were queued in, process ids of processes this test started
+and ended, and the files of the store read back."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+
+from moo.evaluation import as_spec
+from moo.runs import RunStore, claim_next, recover_jobs, submit_run
+from moo.service.worker import execute_job, work_once
+
+ROOT = Path(__file__).resolve().parents[2]
+SPEC = as_spec(ROOT / "problems" / "younesian2009.toml")
+SMALL = {"pop": 8, "gen": 2}
+
+
+def manifest(store, run_id):
+    return json.loads((store.root / run_id / "run.json").read_text())
+
+
+def test_jobs_are_taken_in_the_order_they_were_queued(tmp_path):
+    store = RunStore(tmp_path)
+    ids = [submit_run(SPEC, SMALL, name=f"job{k}", root=tmp_path)[0].id for k in (3, 1, 2)]
+    taken = []
+    while (run := claim_next(store)) is not None:
+        taken.append(run.id)
+        assert manifest(store, run.id)["status"] == "running"
+    assert taken == ids  # queue order, not name order
+
+
+def dead_pid():
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+def test_a_job_whose_worker_died_is_requeued_and_resumes(tmp_path):
+    store = RunStore(tmp_path)
+    run, _ = submit_run(SPEC, SMALL, name="orphan", root=tmp_path)
+    claim_next(store)
+    run.update(pid=dead_pid())  # as if its worker had been killed
+    assert recover_jobs(store) == ["orphan"]
+    m = manifest(store, "orphan")
+    assert m["status"] == "queued" and m["job"]["restarts"] == 1
+    assert work_once(store) == "orphan"
+    assert manifest(store, "orphan")["status"] == "completed"
+
+
+def test_a_live_worker_with_a_stale_heartbeat_loses_its_job_and_a_fresh_one_keeps_it(tmp_path):
+    store = RunStore(tmp_path)
+    run, _ = submit_run(SPEC, SMALL, name="slow", root=tmp_path)
+    claim_next(store)  # pid: this (live) process, heartbeat now
+    assert recover_jobs(store, stale_after=30) == []
+    (run.folder / "heartbeat").write_text(json.dumps({"pid": 1, "time": time.time() - 60}))
+    assert recover_jobs(store, stale_after=30) == ["slow"]
+    assert manifest(store, "slow")["status"] == "queued"
+
+
+def test_runs_not_started_by_the_service_are_left_alone(tmp_path):
+    from moo.runs import start_run
+
+    run = start_run(SPEC, SMALL, name="cli-run", root=tmp_path)
+    run.update(status="interrupted", pid=dead_pid())
+    assert recover_jobs(RunStore(tmp_path)) == []
+    assert manifest(RunStore(tmp_path), "cli-run")["status"] == "interrupted"
+
+
+def test_a_cancel_asked_before_the_worker_starts_stops_it_before_any_generation(tmp_path):
+    store = RunStore(tmp_path)
+    run, _ = submit_run(SPEC, SMALL, name="c", root=tmp_path)
+    claimed = claim_next(store)
+    run.request_cancel()  # a cancel that arrives between the claim and the first generation
+    execute_job(store, claimed)
+    m = manifest(store, "c")
+    assert m["status"] == "cancelled" and m["progress"]["generation"] == 0
