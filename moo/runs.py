@@ -15,12 +15,12 @@ Layout of one run, ``runs/<id>/``:
 - ``checkpoint.pkl``: the algorithm (its random generator included), the archive and
   the log length after the last completed generation;
 - ``progress.jsonl``: one line per completed generation (the service's live events);
-- ``heartbeat``: time of the last sign of life of the worker executing a job;
 - ``cancel``: present when a cancel was asked; the run stops at the next generation.
 
 The queue: a job is a run-store entry with status ``queued``; workers take them in the
-order of ``job.queued_ns`` under ``runs/.queue.lock`` (an ``flock``), so a restart of the
-service loses nothing but the generation in flight.
+order of ``job.queued_ns`` under ``runs/.queue.lock`` (an ``flock``), reading the index
+``runs/.jobs/`` (``queued/<ns>.<id>`` markers, ``running/<id>`` heartbeats), so a restart of
+the service loses nothing but the generation in flight.
 
 Every file but the log is replaced atomically (temporary file in the same folder,
 fsync, ``os.replace``).
@@ -297,14 +297,19 @@ class Run:
         write_atomic(self.folder / "progress.jsonl", kept)
 
     # -- job control
+    @property
+    def heartbeat_path(self):
+        return self.folder.parent / ".jobs" / "running" / self.id
+
     def beat(self):
         """Record a sign of life of the process executing this job."""
-        write_atomic(self.folder / "heartbeat", json.dumps({"pid": os.getpid(), "time": time.time()}))
+        self.heartbeat_path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(self.heartbeat_path, json.dumps({"pid": os.getpid(), "time": time.time()}))
 
     def heartbeat_age(self):
         """Seconds since the last heartbeat (infinite if there is none)."""
         try:
-            return time.time() - json.loads((self.folder / "heartbeat").read_text())["time"]
+            return time.time() - json.loads(self.heartbeat_path.read_text())["time"]
         except (OSError, ValueError, KeyError):
             return float("inf")
 
@@ -482,7 +487,38 @@ def _queue_lock(root):
 
 
 def _jobs(store, status=None):
+    """Manifests of every job (a full scan: for idempotency keys and the start-up check)."""
     return [m for m in store.list() if "job" in m and (status is None or m["status"] == status)]
+
+
+# The queue's index, so that workers polling it read a folder listing, not every manifest:
+# runs/.jobs/queued/<queued_ns>.<id> (empty, sorted = queue order) and
+# runs/.jobs/running/<id> (the heartbeat of the job's worker: pid and time).
+
+def _index(root, part):
+    folder = Path(root) / ".jobs" / part
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+def _queued(store):
+    """(marker path, run id) of the queued jobs, oldest first."""
+    out = []
+    for path in sorted(_index(store.root, "queued").iterdir()):
+        ns, sep, run_id = path.name.partition(".")
+        if sep and ns.isdigit():
+            out.append((path, run_id))
+    return out
+
+
+def _mark_queued(store, run_id, queued_ns):
+    write_atomic(_index(store.root, "queued") / f"{queued_ns:020d}.{run_id}", "")
+
+
+def _unmark_queued(store, run_id):
+    for path, rid in _queued(store):
+        if rid == run_id:
+            path.unlink(missing_ok=True)
 
 
 def enqueue(store, create, workers=None, idempotency_key=None, request_hash=None, limit=None):
@@ -492,21 +528,27 @@ def enqueue(store, create, workers=None, idempotency_key=None, request_hash=None
     request, the existing job and False. Raises QueueFull or IdempotencyConflict."""
     limit = QUEUE_LIMIT if limit is None else limit
     with _queue_lock(store.root):
-        jobs = _jobs(store)
         if idempotency_key is not None:
-            for m in jobs:
+            for m in _jobs(store):
                 if m["job"].get("idempotency_key") == idempotency_key:
                     if m["job"].get("request_hash") != request_hash:
                         raise IdempotencyConflict(
                             f"idempotency key {idempotency_key!r} was used for job {m['id']!r} with a "
                             f"different request")
                     return store.open(m["id"]), False
-        waiting = sum(m["status"] == "queued" for m in jobs)
-        if waiting >= limit:
-            raise QueueFull(f"the queue holds {waiting} waiting jobs (at most {limit}); try again later")
+        _check_room(store, limit)
         job = {"queued_ns": time.time_ns(), "workers": workers, "idempotency_key": idempotency_key,
                "request_hash": request_hash, "restarts": 0}
-        return create(job), True
+        run = create(job)
+        _mark_queued(store, run.id, job["queued_ns"])
+        return run, True
+
+
+def _check_room(store, limit=None):
+    limit = QUEUE_LIMIT if limit is None else limit
+    waiting = len(_queued(store))
+    if waiting >= limit:
+        raise QueueFull(f"the queue holds {waiting} waiting jobs (at most {limit}); try again later")
 
 
 def submit_run(spec, algorithm=None, name=None, workers=None, idempotency_key=None, request_hash=None,
@@ -545,14 +587,23 @@ def service_lock(root):
 def claim_next(store):
     """Take the oldest queued job (status → running, pid → this process), or None."""
     with _queue_lock(store.root):
-        queued = _jobs(store, "queued")
-        if not queued:
-            return None
-        m = min(queued, key=lambda m: (m["job"]["queued_ns"], m["id"]))
-        run = store.open(m["id"])
-        run.update(status="running", pid=os.getpid(), started=_now())
-        run.beat()
-        return run
+        for marker, run_id in _queued(store):
+            marker.unlink(missing_ok=True)
+            try:
+                run = store.open(run_id)
+                if run.manifest()["status"] != "queued":
+                    continue  # a marker left by a kill between two writes
+            except (RunError, json.JSONDecodeError):
+                continue
+            run.update(status="running", pid=os.getpid(), started=_now())
+            run.beat()
+            return run
+    return None
+
+
+def end_job(run):
+    """The job's worker is done with it (whatever its status): drop its heartbeat."""
+    run.heartbeat_path.unlink(missing_ok=True)
 
 
 def cancel_job(store, run_id):
@@ -560,7 +611,8 @@ def cancel_job(store, run_id):
     with _queue_lock(store.root):
         run = store.open(run_id)
         status = run.manifest()["status"]
-        if status == "queued" or (status == "interrupted"):
+        if status in ("queued", "interrupted"):
+            _unmark_queued(store, run_id)
             run.request_cancel()
             return run.update(status="cancelled")
         if status == "running":
@@ -579,30 +631,45 @@ def requeue_job(store, run_id):
         if m["status"] not in ("cancelled", "interrupted", "failed"):
             raise JobStateError(f"run {run_id!r} is {m['status']}; only cancelled, interrupted or failed "
                                 f"runs can be resumed")
-        if sum(j["status"] == "queued" for j in _jobs(store)) >= QUEUE_LIMIT:
-            raise QueueFull(f"the queue holds {QUEUE_LIMIT} waiting jobs; try again later")
+        _check_room(store)
         (run.folder / "cancel").unlink(missing_ok=True)
         job = {**m.get("job", {"workers": None, "restarts": 0}), "queued_ns": time.time_ns()}
-        return run.update(status="queued", error=None, job=job)
+        m = run.update(status="queued", error=None, job=job)
+        _mark_queued(store, run_id, job["queued_ns"])
+        return m
 
 
-def recover_jobs(store, stale_after=30.0):
-    """Re-queue the jobs a dead worker left: status running with its process gone or its
-    heartbeat older than ``stale_after`` seconds, or interrupted (a worker stopped by a
-    signal). Marked ``interrupted`` first, then queued in their old place; they resume
-    from their checkpoints. Returns the ids re-queued."""
+def recover_jobs(store, stale_after=30.0, full=False):
+    """Re-queue the jobs a dead worker left: running with its process gone or its
+    heartbeat older than ``stale_after`` seconds. With ``full`` (at start-up, and when a
+    worker process ended) every job's manifest is read, and interrupted jobs (a worker
+    stopped by a signal) are re-queued too. They are marked ``interrupted``, then queued
+    in their old place, and resume from their checkpoints. Returns the ids re-queued."""
     out = []
     with _queue_lock(store.root):
-        for m in _jobs(store):
-            run = store.open(m["id"])
-            stale = m["status"] == "running" and (
-                not _alive(m.get("pid")) or run.heartbeat_age() > stale_after)
-            if stale:
+        beats = {p.name for p in _index(store.root, "running").iterdir() if not p.name.startswith(".")}
+        marked = {run_id for _, run_id in _queued(store)}
+        candidates = {m["id"]: m for m in _jobs(store)} if full else {}
+        for run_id in beats - set(candidates):
+            try:
+                candidates[run_id] = store.open(run_id).manifest()
+            except (RunError, json.JSONDecodeError):
+                (_index(store.root, "running") / run_id).unlink(missing_ok=True)
+        for run_id, m in candidates.items():
+            run = Run(store.root / run_id)
+            status = m["status"]
+            if status == "running" and (not _alive(m.get("pid")) or run.heartbeat_age() > stale_after):
                 run.update(status="interrupted", error="worker stopped (stale heartbeat)")
-            if stale or m["status"] == "interrupted":
+                status = "interrupted"
+            if status == "interrupted" and "job" in m:
                 job = {**m["job"], "restarts": m["job"].get("restarts", 0) + 1}
                 run.update(status="queued", job=job)
-                out.append(m["id"])
+                _mark_queued(store, run_id, job["queued_ns"])
+                out.append(run_id)
+            elif status == "queued" and run_id not in marked:  # killed between folder and marker
+                _mark_queued(store, run_id, m["job"]["queued_ns"])
+            if status != "running":
+                end_job(run)
     return out
 
 

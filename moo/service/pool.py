@@ -58,7 +58,7 @@ class WorkerPool:
 
     def start(self):
         """Re-queue the jobs a previous server left, then start the workers."""
-        self.recovered = recover_jobs(self.store, self.stale_after)
+        self.recovered = recover_jobs(self.store, self.stale_after, full=True)
         self._thread = threading.Thread(target=self._supervise, name="moo-workers", daemon=True)
         self._thread.start()
         self._ready.wait(30)
@@ -72,9 +72,9 @@ class WorkerPool:
             try:
                 for i, proc in enumerate(self.procs):
                     if proc.poll() is not None:  # crashed or killed: its job goes back to the queue
-                        recover_jobs(self.store, self.stale_after)
+                        recover_jobs(self.store, self.stale_after, full=True)
                         self.procs[i] = self._spawn()
-                recover_jobs(self.store, self.stale_after)
+                recover_jobs(self.store, self.stale_after)  # reads the heartbeats only
             except Exception as exc:  # keep supervising: the workers depend on this thread
                 sys.stderr.write(f"moo serve: worker supervision: {type(exc).__name__}: {exc}\n")
         for proc in self.procs:  # a polite stop: running jobs are marked interrupted

@@ -11,7 +11,7 @@ import os
 import threading
 import time
 
-from ..runs import RunStore, claim_next, resume_run
+from ..runs import RunStore, claim_next, end_job, resume_run
 
 HEARTBEAT_PERIOD = 2.0  # s
 
@@ -37,6 +37,7 @@ class _Heartbeat:
     def __exit__(self, *exc):
         self.stop.set()
         self.thread.join()
+        end_job(self.run)
 
 
 def execute_job(store, run, dask=None):

@@ -58,7 +58,7 @@ def test_a_live_worker_with_a_stale_heartbeat_loses_its_job_and_a_fresh_one_keep
     run, _ = submit_run(SPEC, SMALL, name="slow", root=tmp_path)
     claim_next(store)  # pid: this (live) process, heartbeat now
     assert recover_jobs(store, stale_after=30) == []
-    (run.folder / "heartbeat").write_text(json.dumps({"pid": 1, "time": time.time() - 60}))
+    run.heartbeat_path.write_text(json.dumps({"pid": 1, "time": time.time() - 60}))
     assert recover_jobs(store, stale_after=30) == ["slow"]
     assert manifest(store, "slow")["status"] == "queued"
 
@@ -68,7 +68,7 @@ def test_runs_not_started_by_the_service_are_left_alone(tmp_path):
 
     run = start_run(SPEC, SMALL, name="cli-run", root=tmp_path)
     run.update(status="interrupted", pid=dead_pid())
-    assert recover_jobs(RunStore(tmp_path)) == []
+    assert recover_jobs(RunStore(tmp_path), full=True) == []
     assert manifest(RunStore(tmp_path), "cli-run")["status"] == "interrupted"
 
 
@@ -80,3 +80,25 @@ def test_a_cancel_asked_before_the_worker_starts_stops_it_before_any_generation(
     execute_job(store, claimed)
     m = manifest(store, "c")
     assert m["status"] == "cancelled" and m["progress"]["generation"] == 0
+
+
+def test_the_queue_index_is_repaired_at_start_up(tmp_path):
+    store = RunStore(tmp_path)
+    lost, _ = submit_run(SPEC, SMALL, name="lost", root=tmp_path)
+    done, _ = submit_run(SPEC, SMALL, name="done", root=tmp_path)
+    markers = sorted((tmp_path / ".jobs" / "queued").iterdir())
+    assert [m.name.split(".", 1)[1] for m in markers] == ["lost", "done"]
+    markers[0].unlink()  # a kill between the folder and its marker
+    done.update(status="completed")  # a marker whose job is no longer queued
+    assert claim_next(store) is None  # the stale marker is skipped (and dropped)
+    recover_jobs(store, full=True)
+    assert claim_next(store).id == "lost"
+    assert claim_next(store) is None
+
+
+def test_a_finished_job_leaves_no_heartbeat(tmp_path):
+    store = RunStore(tmp_path)
+    run, _ = submit_run(SPEC, SMALL, name="hb", root=tmp_path)
+    assert work_once(store) == "hb"
+    assert not run.heartbeat_path.exists()
+    assert recover_jobs(store) == [] and manifest(store, "hb")["status"] == "completed"
