@@ -365,8 +365,9 @@ def build_parser():
     sv.add_argument("--token", help="bearer token every /api call must carry (default $MOO_TOKEN)")
     sv.add_argument("--problems-dir", default="problems", help="problem files offered (default problems/)")
     sv.add_argument("--reports-dir", default="reports", help="reports folder (default reports/)")
-    sv.add_argument("--stale-after", type=float, default=30.0,
-                    help="seconds without heartbeat after which a running job is re-queued")
+    sv.add_argument("--stale-after", type=float, default=60.0,
+                    help="seconds without heartbeat after which a worker counts as hung: it is killed, "
+                         "its job re-queued")
     sv.set_defaults(func=cmd_serve)
 
     b = sub.add_parser("bench", help="evaluator speed against a naive per-line inverse")

@@ -61,6 +61,10 @@ class RunError(RuntimeError):
     """A run that cannot be created, found or resumed."""
 
 
+class RunLocked(RunError):
+    """A run being executed by another live process."""
+
+
 def default_root():
     return Path(os.environ.get("MOO_RUNS_DIR", "runs"))
 
@@ -71,6 +75,12 @@ def check_run_id(run_id):
         raise RunError(f"invalid run id {run_id!r}: expected letters, digits, '.', '_', '-' "
                        f"(starting with a letter or digit, at most 128)")
     return run_id
+
+
+def safe_id(text):
+    """``text`` made a valid run id: other characters become '-', at most 120 kept."""
+    text = re.sub(r"[^A-Za-z0-9._-]+", "-", text).replace("..", ".").lstrip("._-")
+    return (text or "run")[:120]
 
 
 def write_atomic(path, data):
@@ -197,7 +207,7 @@ class Run:
                 except (OSError, ValueError):
                     pid = 0
                 if _alive(pid) and pid != os.getpid():
-                    raise RunError(f"run {self.id!r} is being executed by process {pid}") from None
+                    raise RunLocked(f"run {self.id!r} is being executed by process {pid}") from None
                 path.unlink(missing_ok=True)
         else:
             raise RunError(f"run {self.id!r}: cannot take its lock {path}")
@@ -280,9 +290,12 @@ class Run:
             os.fsync(fh.fileno())
 
     def progress_lines(self, offset=0):
-        """(progress records appended since byte ``offset``, the new offset)."""
+        """(progress records appended since byte ``offset``, the new offset). A file cut
+        shorter by a resume is read again from its start."""
         try:
             with open(self.folder / "progress.jsonl", "rb") as fh:
+                if os.fstat(fh.fileno()).st_size < offset:
+                    offset = 0
                 fh.seek(offset)
                 data = fh.read()
         except FileNotFoundError:
@@ -450,7 +463,7 @@ class RunStore:
                 "error": None, **({"job": job} if job else {}),
             }, indent=2)
 
-        return self._new_folder(name or f"{spec.name}-{stamp}-s{settings.seed}", {
+        return self._new_folder(name or safe_id(f"{spec.name}-{stamp}-s{settings.seed}"), {
             "problem.toml": lambda _: problem_text, "evaluations.csv": lambda _: header + "\n",
             "run.json": manifest})
 
@@ -601,6 +614,18 @@ def claim_next(store):
     return None
 
 
+def heartbeats(store):
+    """(pid, age in s) of every running job's heartbeat."""
+    out = []
+    for path in _index(store.root, "running").iterdir():
+        try:
+            beat = json.loads(path.read_text())
+            out.append((int(beat["pid"]), time.time() - float(beat["time"])))
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+    return out
+
+
 def end_job(run):
     """The job's worker is done with it (whatever its status): drop its heartbeat."""
     run.heartbeat_path.unlink(missing_ok=True)
@@ -610,7 +635,11 @@ def cancel_job(store, run_id):
     """Cancel a job: a queued one at once, a running one at its next generation boundary."""
     with _queue_lock(store.root):
         run = store.open(run_id)
-        status = run.manifest()["status"]
+        m = run.manifest()
+        status = m["status"]
+        if "job" not in m and status == "running":
+            raise JobStateError(f"run {run_id!r} is executed by process {m.get('pid')} outside the service "
+                                f"(`moo run`); stop it there (Ctrl-C)")
         if status in ("queued", "interrupted"):
             _unmark_queued(store, run_id)
             run.request_cancel()
@@ -628,6 +657,8 @@ def requeue_job(store, run_id):
     with _queue_lock(store.root):
         run = store.open(run_id)
         m = run.manifest()
+        if m.get("kind", "run") not in ("run", "sweep"):
+            raise JobStateError(f"{run_id!r} is a {m['kind']} study; only runs and sweeps are resumed")
         if m["status"] not in ("cancelled", "interrupted", "failed"):
             raise JobStateError(f"run {run_id!r} is {m['status']}; only cancelled, interrupted or failed "
                                 f"runs can be resumed")
@@ -639,12 +670,25 @@ def requeue_job(store, run_id):
         return m
 
 
-def recover_jobs(store, stale_after=30.0, full=False):
-    """Re-queue the jobs a dead worker left: running with its process gone or its
-    heartbeat older than ``stale_after`` seconds. With ``full`` (at start-up, and when a
-    worker process ended) every job's manifest is read, and interrupted jobs (a worker
-    stopped by a signal) are re-queued too. They are marked ``interrupted``, then queued
-    in their old place, and resume from their checkpoints. Returns the ids re-queued."""
+def worker_alive(pid):
+    """Whether ``pid`` is a live job worker (not a zombie, not a reused pid)."""
+    if not _alive(pid):
+        return False
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as fh:
+            return b"moo.service.worker" in fh.read() or pid == os.getpid()
+    except OSError:
+        return True  # no /proc: trust the pid
+
+
+def recover_jobs(store, full=False):
+    """Re-queue the jobs a dead worker left: marked running, their worker process gone.
+    With ``full`` (at start-up, and when a worker process ended) every job's manifest is
+    read, and interrupted jobs (a worker stopped by a signal) are re-queued too. They are
+    marked ``interrupted``, then queued in their old place, and resume from their
+    checkpoints. A live worker keeps its job (:class:`~moo.service.pool.WorkerPool` kills
+    a worker whose heartbeat stopped, and its job comes back here). Returns the ids
+    re-queued."""
     out = []
     with _queue_lock(store.root):
         beats = {p.name for p in _index(store.root, "running").iterdir() if not p.name.startswith(".")}
@@ -658,8 +702,8 @@ def recover_jobs(store, stale_after=30.0, full=False):
         for run_id, m in candidates.items():
             run = Run(store.root / run_id)
             status = m["status"]
-            if status == "running" and (not _alive(m.get("pid")) or run.heartbeat_age() > stale_after):
-                run.update(status="interrupted", error="worker stopped (stale heartbeat)")
+            if status == "running" and not worker_alive(m.get("pid")):
+                run.update(status="interrupted", error="its worker process stopped")
                 status = "interrupted"
             if status == "interrupted" and "job" in m:
                 job = {**m["job"], "restarts": m["job"].get("restarts", 0) + 1}
@@ -752,9 +796,11 @@ def execute(run, algorithm, problem, state, on_progress=None, should_stop=lambda
         if state.front is not None and (state.elapsed - last_front[0] >= 1.0 or not alg.has_next()):
             run.write_front(state.front)
             last_front[0] = state.elapsed
+        # The progress line goes first: a kill before the checkpoint leaves a line that the
+        # resume cuts and writes again, never a generation without its line.
+        run.append_progress(_progress(state))
         run.save_checkpoint({"algorithm": alg, "state": state})
         run.update(progress=_progress(state), least_infeasible=_least(state))
-        run.append_progress(_progress(state))
         if on_progress:
             on_progress(_progress(state))
 

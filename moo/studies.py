@@ -25,6 +25,9 @@ from .runs import RunError, RunStore, enqueue, resume_run, start_run
 from .spec import problem_document
 
 
+MAX_VALUES = 1000  # values of one swept parameter
+
+
 def parse_values(text, name):
     """'15:55:5' (start:stop:step, stop included) or '2,4,6' → list of floats."""
     text = str(text).strip()
@@ -35,11 +38,13 @@ def parse_values(text, name):
                 raise ValueError
             start, stop, step = parts
             n = int(np.floor((stop - start) / step + 1e-9)) + 1
+            if n > MAX_VALUES:
+                raise ValueError
             return [round(start + i * step, 10) for i in range(n)]
         return [float(p) for p in text.split(",") if p.strip()]
     except ValueError:
-        raise ValueError(f"--{name} {text!r}: expected start:stop:step (stop ≥ start, step > 0) "
-                         f"or a comma-separated list of numbers") from None
+        raise ValueError(f"--{name} {text!r}: expected start:stop:step (stop ≥ start, step > 0, at most "
+                         f"{MAX_VALUES} values) or a comma-separated list of numbers") from None
 
 
 def _tag(value):
@@ -92,23 +97,25 @@ def margins(spec, row):
 
 # ------------------------------------------------------------------ sweeps
 
-def _condition(args):
-    """Run (or resume, or keep) one condition; executed in a worker process."""
-    problem_file, op, overrides, run_id, root = args
+def _condition(args, should_stop=lambda: False):
+    """Run (or resume, or keep) one condition; executed in a worker process, or here."""
+    problem_file, op, overrides, run_id, root, workers, dask = args
     store = RunStore(root)
     try:
         run = store.open(run_id)
     except RunError:
         run = None
     if run is None:
-        start_run(problem_file, overrides, name=run_id, root=root, operating=op)
+        start_run(problem_file, overrides, workers=workers, dask=dask, name=run_id, root=root, operating=op,
+                  should_stop=should_stop)
     elif run.manifest()["status"] != "completed":
-        resume_run(run_id, root=root)
+        resume_run(run_id, workers=workers, dask=dask, root=root, should_stop=should_stop)
     return run_id
 
 
 def sweep(problem, speeds, eccentricities, track_classes, algorithm=None, workers=1, dask=None,
-          rule="knee", name=None, root=None, on_progress=None, sweep_id=None, should_stop=lambda: False):
+          rule="knee", name=None, root=None, on_progress=None, sweep_id=None, should_stop=lambda: False,
+          evaluation_workers=None, evaluation_dask=None):
     """Re-optimize at every combination of operating conditions.
 
     Parameters
@@ -126,7 +133,10 @@ def sweep(problem, speeds, eccentricities, track_classes, algorithm=None, worker
     sweep_id : str, optional
         Resume this sweep (its finished conditions are kept).
     should_stop : callable, optional
-        Checked as each condition ends; True stops the sweep there (status ``cancelled``).
+        True cancels the sweep (status ``cancelled``): at the next generation boundary when
+        the conditions run one after another, else as the conditions in flight end.
+    evaluation_workers, evaluation_dask : optional
+        How each population of each condition is evaluated (as ``moo run --workers/--dask``).
 
     Returns
     -------
@@ -145,18 +155,21 @@ def sweep(problem, speeds, eccentricities, track_classes, algorithm=None, worker
     algorithm, rule = m["overrides"], m["rule"]
     sid = sweep_run.id
     tasks = [(str(problem), {"speed": v, "eccentricity": e, "track_class": c}, algorithm,
-              condition_id(sid, v, e, c), str(store.root)) for v, e, c in conditions]
+              condition_id(sid, v, e, c), str(store.root), evaluation_workers, evaluation_dask)
+             for v, e, c in conditions]
+    serial = dask is None and (workers or 1) <= 1
+    run_condition = (lambda t: _condition(t, should_stop)) if serial else _condition
     sweep_run.update(status="running")
     done = 0
     with sweep_run.marking_failures():
-        for _ in _map(_condition, tasks, workers, dask):
+        for _ in _map(run_condition, tasks, workers, dask):
+            if should_stop():  # the condition just returned may have been stopped part-way
+                sweep_run.update(status="cancelled")
+                return sweep_run
             done += 1
             sweep_run.update(progress={**sweep_run.manifest()["progress"], "conditions_done": done})
             if on_progress:
                 on_progress(done, len(tasks))
-            if done < len(tasks) and should_stop():
-                sweep_run.update(status="cancelled")
-                return sweep_run
         table = sweep_table(store, sid, problem, conditions, rule)
         sweep_run.write_table("sweep.csv", table)
     sweep_run.update(status="completed", feasible_conditions=int(table["feasible"].sum()))

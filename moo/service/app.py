@@ -13,8 +13,10 @@ import hashlib
 import hmac
 import ipaddress
 import json
+import math
 import threading
 import tomllib
+from dataclasses import replace
 from functools import lru_cache
 from pathlib import Path
 
@@ -29,7 +31,7 @@ from ..report_text import chosen_json, finite_json
 from ..runs import (ENDED, IdempotencyConflict, JobStateError, QueueFull, RunError, RunStore, cancel_job,
                     check_run_id, csv_text, requeue_job, submit_run)
 from ..spec import SpecError, load_problem_spec, problem_files, problem_from_dict
-from .schemas import MAX_BODY_BYTES, MAX_GEN, MAX_POP, RunRequest, SweepRequest
+from .schemas import MAX_BODY_BYTES, MAX_CONDITIONS, MAX_GEN, MAX_POP, RunRequest, SweepRequest
 
 STATIC = Path(__file__).parent / "static"
 
@@ -51,29 +53,68 @@ def is_loopback(host):
         return False
 
 
-class _Guard:
-    """ASGI middleware: bearer token on ``/api`` (when the service has one), body size limit."""
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "[::1]")
 
-    def __init__(self, app, token):
-        self.app, self.token = app, token
+
+class _Guard:
+    """ASGI middleware in front of ``/api``: the bearer token (when the service has one),
+    the Host (a tokenless service answers loopback names only, against DNS rebinding),
+    the Origin of POSTs (no cross-site requests from other pages) and the body size."""
+
+    def __init__(self, app, token, hosts):
+        self.app, self.token, self.hosts = app, token, hosts
 
     async def __call__(self, scope, receive, send):
-        if scope["type"] == "http" and scope["path"].startswith("/api"):
-            headers = dict(scope["headers"])
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        headers = dict(scope["headers"])
+        host = headers.get(b"host", b"").decode("latin-1")
+        name = host.split("]")[0] + "]" if host.startswith("[") else host.rsplit(":", 1)[0]
+        if self.hosts is not None and name not in self.hosts:
+            return await _send(send, 400, "unknown host", f"Host {host!r}: this service answers "
+                                                          f"{', '.join(self.hosts)} only (start it with --token "
+                                                          f"to serve other names)")
+        if scope["path"].startswith("/api"):
             if self.token is not None:
                 given = headers.get(b"authorization", b"").decode("latin-1")
                 if not hmac.compare_digest(given.encode(), f"Bearer {self.token}".encode()):
                     return await _send(send, 401, "unauthorized",
                                        "this service needs the header 'Authorization: Bearer <token>'",
                                        [(b"www-authenticate", b"Bearer")])
-            try:
-                length = int(headers.get(b"content-length", b"0"))
-            except ValueError:
-                length = 0
-            if length > MAX_BODY_BYTES:
+            origin = headers.get(b"origin")
+            if scope["method"] == "POST" and origin is not None and \
+                    origin.decode("latin-1").split("://", 1)[-1] != host:
+                return await _send(send, 403, "cross-site request",
+                                   f"Origin {origin.decode('latin-1')!r} is not this service ({host})")
+            length = headers.get(b"content-length")
+            if length is not None and length.isdigit() and int(length) > MAX_BODY_BYTES:
                 return await _send(send, 413, "request too large",
-                                   f"{length} bytes; at most {MAX_BODY_BYTES} (inline problems ≤ 1 MiB)")
+                                   f"{int(length)} bytes; at most {MAX_BODY_BYTES} (inline problems ≤ 1 MiB)")
+            if length is None and scope["method"] == "POST":  # chunked: read it, up to the limit
+                body, more = b"", True
+                while more:
+                    message = await receive()
+                    if message["type"] == "http.disconnect":
+                        return
+                    body += message.get("body", b"")
+                    more = message.get("more_body", False)
+                    if len(body) > MAX_BODY_BYTES:
+                        return await _send(send, 413, "request too large", f"at most {MAX_BODY_BYTES} bytes")
+                receive = _replay(body, receive)
         await self.app(scope, receive, send)
+
+
+def _replay(body, receive):
+    sent = False
+
+    async def replay():
+        nonlocal sent
+        if not sent:
+            sent = True
+            return {"type": "http.request", "body": body, "more_body": False}
+        return await receive()
+
+    return replay
 
 
 async def _send(send, status, error, detail, headers=()):
@@ -145,7 +186,7 @@ def create_app(runs_dir="runs", problems_dir="problems", reports_dir="reports", 
     app = FastAPI(title="railmoo", version=_version(), lifespan=lifespan, docs_url=None, redoc_url=None,
                   description="Evolutionary multi-objective design of railway vehicle suspensions: "
                               "queue optimizations and sweeps, watch them, read their fronts and reports.")
-    app.add_middleware(_Guard, token=token)
+    app.add_middleware(_Guard, token=token, hosts=None if token else LOOPBACK_HOSTS)
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
 
     # -------------------------------------------------------------- errors
@@ -156,6 +197,15 @@ def create_app(runs_dir="runs", problems_dir="problems", reports_dir="reports", 
     for cls, status, error in ((QueueFull, 429, "queue full"), (IdempotencyConflict, 409, "idempotency conflict"),
                                (JobStateError, 409, "conflict")):
         app.add_exception_handler(cls, _answer(status, error))
+
+    @app.exception_handler(RunError)
+    async def _run_error(request, exc):  # e.g. a problem name that makes no valid run id
+        return JSONResponse({"error": "invalid request", "detail": str(exc)}, status_code=422)
+
+    @app.exception_handler(Exception)
+    async def _internal(request, exc):
+        return JSONResponse({"error": "internal error", "detail": f"{type(exc).__name__}: {exc}"},
+                            status_code=500)
 
     @app.exception_handler(RequestValidationError)
     async def _invalid(request, exc):
@@ -206,12 +256,17 @@ def create_app(runs_dir="runs", problems_dir="problems", reports_dir="reports", 
         return spec
 
     def check_limits(spec, req):
-        pop = req.pop or spec.algorithm.pop
-        gen = req.gen or spec.algorithm.gen
-        for field, value, limit in (("pop", pop, MAX_POP), ("gen", gen, MAX_GEN)):
+        """The size limits, on the settings the run will use (the request's, else the problem's)."""
+        a = replace(spec.algorithm, **{k: v for k, v in req.algorithm_overrides().items() if v is not None})
+        directions = math.comb(a.partitions + len(spec.objectives) - 1, len(spec.objectives) - 1)
+        for field, value, limit in (("pop", a.pop, MAX_POP), ("gen", a.gen, MAX_GEN),
+                                    ("evaluations", a.evaluations or 0, MAX_POP * MAX_GEN),
+                                    ("starts", a.starts, MAX_POP),
+                                    ("partitions", directions if a.name == "nsga3" else 0, MAX_POP)):
             if value > limit:
+                what = "reference directions" if field == "partitions" else "from the problem's [algorithm]"
                 raise ApiError(422, "invalid request", [{"field": field, "message":
-                               f"{value} (from the problem's [algorithm]); at most {limit}"}])
+                               f"{value} ({what}); at most {limit}"}])
 
     def queued(call):
         try:
@@ -273,6 +328,10 @@ def create_app(runs_dir="runs", problems_dir="problems", reports_dir="reports", 
                 raise ApiError(422, "invalid request", [{"field": field if "design" not in str(exc) else "design",
                                                          "message": str(exc)}]) from None
         classes = None if values["track_class"] is None else [int(c) for c in values["track_class"]]
+        count = math.prod(len(v) for v in (values["speed"], values["eccentricity"], classes) if v)
+        if count > MAX_CONDITIONS:
+            raise ApiError(422, "invalid request", [{"field": "speed", "message":
+                           f"{count} conditions (speed × eccentricity × track class); at most {MAX_CONDITIONS}"}])
         return queued(lambda: submit_sweep(spec, values["speed"], values["eccentricity"], classes,
                                            req.algorithm_overrides(), req.design, req.name, req.workers,
                                            req.idempotency_key, _request_hash(req), store.root))
@@ -396,24 +455,25 @@ def create_app(runs_dir="runs", problems_dir="problems", reports_dir="reports", 
 
 
 async def _events(run, request, after, period=0.2, keepalive=15.0):
-    """Tail ``progress.jsonl`` (one event per generation) and the status of the manifest."""
+    """Tail ``progress.jsonl`` (one event per generation) and the status of the manifest.
+
+    The manifest is read before the log: a run's progress lines are written before its
+    manifest changes, so when the status read says ended, the log read after it is whole."""
     offset, status, progress, quiet = 0, None, None, 0.0
     while True:
+        m = run.manifest()
         lines, offset = run.progress_lines(offset)
         for p in lines:
             if p["generation"] > after:
                 after = p["generation"]
                 yield f"id: {after}\nevent: generation\ndata: {json.dumps(finite_json(p))}\n\n"
                 quiet = 0.0
-        m = run.manifest()
         if m["status"] != status or (m.get("kind") == "sweep" and m.get("progress") != progress):
             status, progress = m["status"], m.get("progress")
             data = {"status": status, "progress": {**progress, "fraction": _fraction(m)}, "error": m.get("error")}
             yield f"event: status\ndata: {json.dumps(finite_json(data))}\n\n"
             quiet = 0.0
-        if status in ENDED:
-            return
-        if await request.is_disconnected():
+        if status in ENDED or await request.is_disconnected():
             return
         await asyncio.sleep(period)
         quiet += period
@@ -451,7 +511,7 @@ def _version():
 
 
 def serve(host="127.0.0.1", port=8000, workers=1, runs_dir="runs", dask=None, token=None,
-          problems_dir="problems", reports_dir="reports", stale_after=30.0):
+          problems_dir="problems", reports_dir="reports", stale_after=60.0):
     """Run the service until interrupted (``moo serve``)."""
     import uvicorn
 
@@ -469,4 +529,5 @@ def serve(host="127.0.0.1", port=8000, workers=1, runs_dir="runs", dask=None, to
         print(f"railmoo service on http://{host}:{port}/ — run store {runs_dir}/, {workers} worker"
               f"{'s' if workers > 1 else ''}{', Dask ' + dask if dask else ''}"
               f"{', token required' if token else ''}", flush=True)
-        uvicorn.run(app, host=host, port=port, log_level="warning", access_log=False)
+        # open event streams are closed 3 s after Ctrl-C / SIGTERM, so the server always stops
+        uvicorn.run(app, host=host, port=port, log_level="warning", access_log=False, timeout_graceful_shutdown=3)

@@ -14,7 +14,7 @@ import subprocess
 import sys
 import threading
 
-from ..runs import RunStore, recover_jobs
+from ..runs import RunStore, heartbeats, recover_jobs
 
 
 def _die_with_parent():
@@ -40,7 +40,7 @@ class WorkerPool:
         Seconds without heartbeat after which a running job counts as abandoned.
     """
 
-    def __init__(self, root, count=1, dask=None, stale_after=30.0):
+    def __init__(self, root, count=1, dask=None, stale_after=60.0):
         self.store = RunStore(root)
         self.count, self.dask, self.stale_after = count, dask, stale_after
         self.procs = []
@@ -50,7 +50,8 @@ class WorkerPool:
         self._thread = None
 
     def _spawn(self):
-        cmd = [sys.executable, "-m", "moo.service.worker", "--runs-dir", str(self.store.root)]
+        cmd = [sys.executable, "-m", "moo.service.worker", "--runs-dir", str(self.store.root),
+               "--parent", str(os.getpid())]
         if self.dask:
             cmd += ["--dask", self.dask]
         env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -58,7 +59,7 @@ class WorkerPool:
 
     def start(self):
         """Re-queue the jobs a previous server left, then start the workers."""
-        self.recovered = recover_jobs(self.store, self.stale_after, full=True)
+        self.recovered = recover_jobs(self.store, full=True)
         self._thread = threading.Thread(target=self._supervise, name="moo-workers", daemon=True)
         self._thread.start()
         self._ready.wait(30)
@@ -70,11 +71,12 @@ class WorkerPool:
         self._ready.set()
         while not self._stop.wait(1.0):
             try:
+                self.kill_hung()
                 for i, proc in enumerate(self.procs):
                     if proc.poll() is not None:  # crashed or killed: its job goes back to the queue
-                        recover_jobs(self.store, self.stale_after, full=True)
+                        recover_jobs(self.store, full=True)
                         self.procs[i] = self._spawn()
-                recover_jobs(self.store, self.stale_after)  # reads the heartbeats only
+                recover_jobs(self.store)  # reads the heartbeats only
             except Exception as exc:  # keep supervising: the workers depend on this thread
                 sys.stderr.write(f"moo serve: worker supervision: {type(exc).__name__}: {exc}\n")
         for proc in self.procs:  # a polite stop: running jobs are marked interrupted
@@ -85,6 +87,16 @@ class WorkerPool:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+
+    def kill_hung(self):
+        """SIGKILL our workers whose job's heartbeat is older than ``stale_after`` (a hung
+        process); the supervision loop then re-queues the job and starts a new worker."""
+        ours = {p.pid: p for p in self.procs if p.poll() is None}
+        for pid, age in heartbeats(self.store):
+            if pid in ours and age > self.stale_after:
+                sys.stderr.write(f"moo serve: worker {pid} sent no heartbeat for {age:.0f} s; restarting it\n")
+                ours[pid].kill()
+                ours[pid].wait()
 
     def stop(self):
         self._stop.set()

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt, StrictStr, field_validator, \
     model_validator
@@ -63,7 +63,9 @@ class RunRequest(_Job):
     track_class: StrictInt | None = None
 
 
-Values = StrictStr | list[StrictFloat | StrictInt] | None
+MAX_CONDITIONS = 1000  # conditions of one sweep
+
+Values = StrictStr | Annotated[list[StrictFloat | StrictInt], Field(max_length=MAX_CONDITIONS)] | None
 
 
 class SweepRequest(_Job):

@@ -11,7 +11,7 @@ import os
 import threading
 import time
 
-from ..runs import RunStore, claim_next, end_job, resume_run
+from ..runs import RunLocked, RunStore, claim_next, end_job, resume_run
 
 HEARTBEAT_PERIOD = 2.0  # s
 
@@ -49,11 +49,15 @@ def execute_job(store, run, dask=None):
             if m.get("kind") == "sweep":
                 from ..studies import sweep
 
-                sweep(None, None, None, None, workers=workers or 1, dask=dask, root=store.root,
-                      sweep_id=run.id, should_stop=run.cancel_requested)
+                # conditions one after another (a killed worker leaves no process writing to
+                # the store), each population evaluated on ``workers`` processes
+                sweep(None, None, None, None, workers=1, root=store.root, sweep_id=run.id,
+                      should_stop=run.cancel_requested, evaluation_workers=workers, evaluation_dask=dask)
             else:
                 resume_run(run.id, workers=workers, dask=dask, root=store.root,
                            should_stop=run.cancel_requested, stopped="cancelled")
+        except RunLocked:  # another live process executes it: not ours to mark
+            pass
         except Exception as exc:  # the run is marked failed; the worker goes on with the next job
             if run.manifest()["status"] == "running":
                 run.update(status="failed", error=f"{type(exc).__name__}: {exc}")
@@ -70,8 +74,9 @@ def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m moo.service.worker")
     p.add_argument("--runs-dir", required=True)
     p.add_argument("--dask", default=None)
+    p.add_argument("--parent", type=int, default=None, help="pid of the server (the worker stops without it)")
     args = p.parse_args(argv)
-    store, parent = RunStore(args.runs_dir), os.getppid()
+    store, parent = RunStore(args.runs_dir), args.parent or os.getppid()
     try:
         while os.getppid() == parent:  # an orphaned worker stops (its jobs are re-queued)
             if work_once(store, args.dask) is None:

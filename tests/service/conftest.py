@@ -27,7 +27,7 @@ def service(tmp_path):
 
     store = tmp_path / "runs"
     app = create_app(store, ROOT / "problems", tmp_path / "reports")
-    with TestClient(app) as client:
+    with TestClient(app, base_url="http://127.0.0.1") as client:
         yield client, store
 
 

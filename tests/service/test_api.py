@@ -413,6 +413,37 @@ def test_sweep_is_queued_and_runs_every_condition(service):
     assert client.get("/api/runs/sw/front").status_code == 409
 
 
+@pytest.mark.slow
+def test_cancel_stops_a_sweep_at_a_generation_boundary_and_resume_finishes_it(service, tmp_path):
+    from moo.studies import sweep
+
+    client, store = service
+    body = {"problem": NSGA, "speed": [20, 30], "pop": 20, "gen": 30, "seed": 2, "name": "sw"}
+    assert client.post("/api/sweeps", json=body).status_code == 202
+    worker = threading.Thread(target=work_once, args=(RunStore(store),))
+    worker.start()
+    first = "sw.v20-e2-c4"
+    t0 = time.monotonic()
+    while not (store / first / "run.json").exists() or \
+            client.get(f"/api/runs/{first}").json()["progress"]["generation"] < 2:
+        assert time.monotonic() - t0 < 60
+        time.sleep(0.01)
+    assert client.post("/api/runs/sw/cancel").json()["status"] == "cancelling"
+    worker.join(60)
+    assert client.get("/api/runs/sw").json()["status"] == "cancelled"
+    stopped = client.get(f"/api/runs/{first}").json()
+    assert stopped["status"] == "interrupted" and stopped["progress"]["generation"] < 30  # mid-condition
+    assert not (store / "sw.v30-e2-c4").exists()
+    assert client.post("/api/runs/sw/resume").status_code == 202
+    assert work_once(RunStore(store)) == "sw"
+    assert client.get("/api/runs/sw").json()["status"] == "completed"
+    reference = sweep(ROOT / "problems" / NSGA, [20, 30], None, None, {"pop": 20, "gen": 30, "seed": 2},
+                      name="sw", root=tmp_path / "ref")
+    for cond in (first, "sw.v30-e2-c4"):
+        assert_same_result(store / cond, reference.folder.parent / cond)
+    assert (store / "sw" / "sweep.csv").read_bytes() == (reference.folder / "sweep.csv").read_bytes()
+
+
 def test_sweep_of_an_inline_problem(service):
     client, store = service
     r = client.post("/api/sweeps", json={"problem_toml": inline_problem(), "speed": [20, 30], "pop": 8, "gen": 2,
@@ -475,3 +506,87 @@ def test_serve_refuses_a_second_server_on_one_store(tmp_path):
     with service_lock(tmp_path):  # freed
         pass
 
+
+
+def test_other_host_names_and_cross_site_posts_are_refused(service):
+    client, _ = service
+    r = client.get("/api/runs", headers={"Host": "evil.example:8000"})  # DNS rebinding
+    assert r.status_code == 400 and r.json()["error"] == "unknown host"
+    for host in ("127.0.0.1:8000", "localhost:8000", "[::1]:8000"):
+        assert client.get("/api/runs", headers={"Host": host}).status_code == 200, host
+    r = client.post("/api/runs", json=SMALL, headers={"Origin": "http://evil.example"})
+    assert r.status_code == 403 and r.json()["error"] == "cross-site request"
+    r = client.post("/api/runs/x/cancel", headers={"Origin": "http://evil.example"})
+    assert r.status_code == 403
+    assert client.post("/api/runs", json=SMALL, headers={"Origin": "http://127.0.0.1"}).status_code == 202
+
+
+def test_a_chunked_body_is_limited_too(service):
+    client, _ = service
+
+    def chunks():
+        for _ in range(3):
+            yield b"x" * (1 << 20)
+
+    r = client.post("/api/runs", content=chunks(), headers={"Content-Type": "application/json"})
+    assert r.status_code == 413 and r.json()["error"] == "request too large"
+
+
+def test_problem_names_that_are_not_folder_names_give_valid_run_ids(service):
+    client, _ = service
+    for name in ("my problem / v2", "x" * 300):
+        r = client.post("/api/runs", json={"problem_toml": inline_problem(name=name), "pop": 8, "gen": 2})
+        assert r.status_code == 202, r.text
+        run_id = r.json()["id"]
+        assert client.get(f"/api/runs/{run_id}").json()["problem"] == name and len(run_id) <= 128
+
+
+@pytest.mark.parametrize("algorithm, field", [
+    ({"name": "nsga2", "pop": 100, "gen": 10, "evaluations": 10**15, "seed": 1}, "evaluations"),
+    ({"name": "nsga3", "pop": 100, "gen": 10, "partitions": 20_000, "seed": 1}, "partitions"),
+    ({"name": "slsqp", "pop": 100, "gen": 10, "starts": 10**6, "seed": 1}, "starts"),
+])
+def test_limits_on_the_other_algorithm_settings(service, algorithm, field):
+    client, _ = service
+    r = client.post("/api/runs", json={"problem_toml": inline_problem(algorithm=algorithm)})
+    assert r.status_code == 422 and errors(r) == [field], r.text
+
+
+def test_sweep_size_is_limited(service):
+    client, _ = service
+    for speed in ("1:1000000:1", "0:1e12:1"):
+        r = client.post("/api/sweeps", json={"problem": NSGA, "speed": speed})
+        assert r.status_code == 422 and errors(r) == ["speed"] and "1000" in r.json()["detail"][0]["message"]
+    r = client.post("/api/sweeps", json={"problem": NSGA, "speed": "10:50:1", "eccentricity": "0:5:0.5"})
+    assert r.status_code == 202  # 41 × 11 = 451 conditions
+    r = client.post("/api/sweeps", json={"problem": NSGA, "speed": "10:60:1", "eccentricity": "0:5:0.25"})
+    assert r.status_code == 422 and "1071 conditions" in r.json()["detail"][0]["message"]
+
+
+def test_only_service_jobs_are_controlled(service, tmp_path):
+    client, store = service
+    cli_run = start_run(ROOT / "problems" / NSGA, {"pop": 8, "gen": 2}, name="by-cli", root=store)
+    cli_run.update(status="running", pid=1)  # as seen while `moo run` executes it
+    r = client.post("/api/runs/by-cli/cancel")
+    assert r.status_code == 409 and "moo run" in r.json()["detail"]
+    cli_run.update(status="interrupted")  # a killed `moo run`: the service may resume it
+    assert client.post("/api/runs/by-cli/resume").status_code == 202
+    assert work_once(RunStore(store)) == "by-cli"
+    assert client.get("/api/runs/by-cli").json()["status"] == "completed"
+    from moo.studies import deviation
+
+    study = deviation("by-cli", root=store, sigmas=[0.5, 1.0])
+    study.update(status="failed")
+    r = client.post(f"/api/runs/{study.id}/resume")
+    assert r.status_code == 409 and "deviation" in r.json()["detail"]
+
+
+def test_an_unexpected_error_is_a_json_500(tmp_path, monkeypatch):
+    import moo.service.app as app_module
+
+    app = create_app(tmp_path / "runs", ROOT / "problems", tmp_path / "reports")
+    with TestClient(app, base_url="http://127.0.0.1", raise_server_exceptions=False) as client:
+        monkeypatch.setattr(app_module, "problem_files", lambda folder: 1 / 0)
+        r = client.get("/api/problems")
+    assert r.status_code == 500 and r.json() == {"error": "internal error",
+                                                 "detail": "ZeroDivisionError: division by zero"}

@@ -53,14 +53,49 @@ def test_a_job_whose_worker_died_is_requeued_and_resumes(tmp_path):
     assert manifest(store, "orphan")["status"] == "completed"
 
 
-def test_a_live_worker_with_a_stale_heartbeat_loses_its_job_and_a_fresh_one_keeps_it(tmp_path):
+def fake_worker():
+    """A live process whose command line looks like a job worker's."""
+    return subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)", "moo.service.worker"])
+
+
+def test_a_live_worker_keeps_its_job_and_a_reused_pid_does_not(tmp_path):
     store = RunStore(tmp_path)
     run, _ = submit_run(SPEC, SMALL, name="slow", root=tmp_path)
-    claim_next(store)  # pid: this (live) process, heartbeat now
-    assert recover_jobs(store, stale_after=30) == []
-    run.heartbeat_path.write_text(json.dumps({"pid": 1, "time": time.time() - 60}))
-    assert recover_jobs(store, stale_after=30) == ["slow"]
-    assert manifest(store, "slow")["status"] == "queued"
+    claim_next(store)
+    worker = fake_worker()
+    try:
+        run.update(pid=worker.pid)
+        run.heartbeat_path.write_text(json.dumps({"pid": worker.pid, "time": time.time() - 3600}))
+        assert recover_jobs(store) == [] and manifest(store, "slow")["status"] == "running"
+    finally:
+        worker.kill()
+        worker.wait()
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])  # not a worker
+    try:
+        run.update(pid=other.pid)  # as if the dead worker's pid had been given to another program
+        assert recover_jobs(store) == ["slow"] and manifest(store, "slow")["status"] == "queued"
+    finally:
+        other.kill()
+        other.wait()
+
+
+def test_the_pool_kills_a_worker_whose_heartbeat_stopped(tmp_path):
+    from moo.service.pool import WorkerPool
+
+    store = RunStore(tmp_path)
+    run, _ = submit_run(SPEC, SMALL, name="hung", root=tmp_path)
+    claim_next(store)
+    pool = WorkerPool(tmp_path, count=0, stale_after=60)
+    hung, fresh = fake_worker(), fake_worker()
+    pool.procs = [hung, fresh]
+    run.heartbeat_path.write_text(json.dumps({"pid": hung.pid, "time": time.time() - 61}))
+    (run.heartbeat_path.parent / "other").write_text(json.dumps({"pid": fresh.pid, "time": time.time()}))
+    pool.kill_hung()
+    assert hung.poll() is not None and fresh.poll() is None
+    fresh.kill()
+    fresh.wait()
+    run.update(pid=hung.pid)
+    assert recover_jobs(store, full=True) == ["hung"]
 
 
 def test_runs_not_started_by_the_service_are_left_alone(tmp_path):

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import time
 from pathlib import Path
 
@@ -75,6 +76,17 @@ def worker_pids(server_pid):
     return out
 
 
+def _listen(url):
+    import httpx
+
+    try:
+        with httpx.stream("GET", url, timeout=60) as s:
+            for _ in s.iter_text():
+                pass
+    except httpx.HTTPError:
+        pass
+
+
 def _state(pid):
     try:
         with open(f"/proc/{pid}/stat") as fh:
@@ -84,15 +96,21 @@ def _state(pid):
 
 
 @pytest.mark.slow
-def test_polite_stop_interrupts_and_the_next_start_resumes(server_factory, references, tmp_path):
+def test_polite_stop_interrupts_and_the_next_start_resumes(server_factory, tmp_path):
     runs_dir = tmp_path / "runs"
     server = server_factory(runs_dir, workers=1).start()
-    s = RUNS["alpha"]
+    s = {"pop": 30, "gen": 400, "seed": 13}  # long enough to outlast the 3 s of a polite stop
     server.post("/api/runs", json={"problem": NSGA, "name": "alpha", **s})
     server.wait_for(lambda: generation(server, "alpha") >= 3, what="generation 3")
+    listener = threading.Thread(target=_listen, args=(server.url + "/api/runs/alpha/events",), daemon=True)
+    listener.start()  # an open event stream must not keep the server up
+    time.sleep(0.5)
+    t0 = time.monotonic()
     server.stop()  # SIGTERM: the worker marks its run interrupted and exits
+    assert time.monotonic() - t0 < 15 and server.proc.returncode is not None
     manifest = json.loads((runs_dir / "alpha" / "run.json").read_text())
     assert manifest["status"] == "interrupted"
     restarted = server_factory(runs_dir, workers=1).start()
     restarted.wait_for(lambda: restarted.get("/api/runs/alpha").json()["status"] == "completed", what="completion")
-    assert_same_result(runs_dir / "alpha", references["alpha"])
+    reference = start_run(ROOT / "problems" / NSGA, s, name="alpha", root=tmp_path / "reference")
+    assert_same_result(runs_dir / "alpha", reference.folder)

@@ -83,7 +83,8 @@ function fillDefaults() {
   $("#algorithm").value = p.algorithm.name;
   $("#pop").value = p.algorithm.pop; $("#gen").value = p.algorithm.gen; $("#seed").value = p.algorithm.seed;
   const vars = p.variables.map((v) => `${v.name} ∈ [${short(v.lower)}, ${short(v.upper)}] ${v.unit}`).join(", ");
-  const cons = p.constraints.map((c) => `${c.metric} ≤ ${short(c.max)} ${c.unit}`).join(", ");
+  const cons = p.constraints.map((c) => [c.min != null ? `${c.metric} ≥ ${short(c.min)} ${c.unit}` : "",
+    c.max != null ? `${c.metric} ≤ ${short(c.max)} ${c.unit}` : ""].filter(Boolean).join(", ")).join(", ");
   $("#problem-info").textContent = `${p.description} — minimize ${p.objectives.map((o) => o.metric).join(", ")}` +
     ` over ${vars}${cons ? "; subject to " + cons : ""}.`;
 }
@@ -160,7 +161,7 @@ async function showRun(id) {
   $("#report-link").onclick = (e) => { e.preventDefault(); download(`/api/runs/${id}/report`, `${id}.html`, true); };
   $("#csv-link").onclick = (e) => { e.preventDefault(); download(`/api/runs/${id}/front?format=csv`, `${id}-front.csv`); };
   $("#cancel-button").onclick = () => control(id, "cancel").then(() => status(id));
-  $("#resume-button").onclick = () => control(id, "resume").then(() => status(id));
+  $("#resume-button").onclick = () => control(id, "resume").then(route);  // live again
   showStatus(run);
 
   async function refresh() {  // at most one front request in flight; the newest generation wins
@@ -205,29 +206,44 @@ function showProgress(p, m) {
 }
 
 function liveEvents(id, onEvent) {
-  // Server-Sent Events read with fetch, so that a token can go in the header.
+  // Server-Sent Events read with fetch, so that a token can go in the header. A stream
+  // that ends before the run does (a server restart, a resumed run) is opened again,
+  // from the last generation seen (Last-Event-ID).
   const ctrl = new AbortController();
+  let lastId = null, ended = false;
+  const ENDED = ["completed", "failed", "cancelled"];
   (async () => {
-    const headers = token ? { Authorization: `Bearer ${token}` } : {};
-    const r = await fetch(`/api/runs/${id}/events`, { headers, signal: ctrl.signal });
-    const reader = r.body.pipeThrough(new TextDecoderStream()).getReader();
-    let buf = "";
-    for (;;) {
-      const { value, done } = await reader.read();
-      if (done) break;
-      buf += value;
-      let cut;
-      while ((cut = buf.indexOf("\n\n")) >= 0) {
-        const block = buf.slice(0, cut); buf = buf.slice(cut + 2);
-        let event = "message", data = "";
-        for (const line of block.split("\n")) {
-          if (line.startsWith("event: ")) event = line.slice(7);
-          else if (line.startsWith("data: ")) data += line.slice(6);
+    while (!ctrl.signal.aborted) {
+      try {
+        const headers = token ? { Authorization: `Bearer ${token}` } : {};
+        if (lastId) headers["Last-Event-ID"] = lastId;
+        const r = await fetch(`/api/runs/${id}/events`, { headers, signal: ctrl.signal });
+        const reader = r.body.pipeThrough(new TextDecoderStream()).getReader();
+        let buf = "";
+        for (;;) {
+          const { value, done } = await reader.read();
+          if (done) break;
+          buf += value;
+          let cut;
+          while ((cut = buf.indexOf("\n\n")) >= 0) {
+            const block = buf.slice(0, cut); buf = buf.slice(cut + 2);
+            let event = "message", data = "";
+            for (const line of block.split("\n")) {
+              if (line.startsWith("event: ")) event = line.slice(7);
+              else if (line.startsWith("data: ")) data += line.slice(6);
+              else if (line.startsWith("id: ")) lastId = line.slice(4);
+            }
+            if (!data) continue;
+            const payload = JSON.parse(data);
+            if (event === "status") ended = ENDED.includes(payload.status);
+            onEvent(event, payload);
+          }
         }
-        if (data) onEvent(event, JSON.parse(data));
-      }
+      } catch (e) { if (ctrl.signal.aborted) return; }
+      if (ended) return;
+      await new Promise((ok) => setTimeout(ok, 1000));
     }
-  })().catch(() => {});
+  })();
   return () => ctrl.abort();
 }
 
@@ -303,16 +319,21 @@ async function showCompare(ids) {
 }
 
 // ------------------------------------------------------------------ routing
+let navigation = 0;
+
 async function route() {
   stopLive();
   stopLive = () => {};
+  const mine = ++navigation;  // a view that finishes loading after a newer one is stopped
   const parts = location.hash.replace(/^#\/?/, "").split("/");
   for (const v of ["runs", "run", "compare"]) $(`#view-${v}`).hidden = true;
   try {
-    if (parts[0] === "run" && parts[1]) { $("#view-run").hidden = false; stopLive = await showRun(parts[1]); }
+    let stop;
+    if (parts[0] === "run" && parts[1]) { $("#view-run").hidden = false; stop = await showRun(parts[1]); }
     else if (parts[0] === "compare" && parts[1]) {
-      $("#view-compare").hidden = false; stopLive = await showCompare(parts[1].split(","));
-    } else { $("#view-runs").hidden = false; stopLive = await showRuns(); }
+      $("#view-compare").hidden = false; stop = await showCompare(parts[1].split(","));
+    } else { $("#view-runs").hidden = false; stop = await showRuns(); }
+    if (mine === navigation) stopLive = stop; else stop();
   } catch (e) { $("#launch-msg").textContent = e.message; }
 }
 
