@@ -703,8 +703,11 @@ def recover_jobs(store, full=False):
             run = Run(store.root / run_id)
             status = m["status"]
             if status == "running" and not worker_alive(m.get("pid")):
-                run.update(status="interrupted", error="its worker process stopped")
-                status = "interrupted"
+                m = run.manifest()  # read again: the worker may have ended the job, then died
+                status = m["status"]
+                if status == "running":
+                    run.update(status="interrupted", error="its worker process stopped")
+                    status = "interrupted"
             if status == "interrupted" and "job" in m:
                 job = {**m["job"], "restarts": m["job"].get("restarts", 0) + 1}
                 run.update(status="queued", job=job)
