@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from .dynamics.grid import FrequencyGrid, trapezoid_log_grid
+from .dynamics.grid import trapezoid_log_grid
 from .dynamics.metrics import evaluate_vehicle
 from .dynamics.response import modal_form, state_matrix
 from .dynamics.vehicle import stage_values

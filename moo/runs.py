@@ -319,12 +319,6 @@ class Run:
         self.heartbeat_path.parent.mkdir(parents=True, exist_ok=True)
         write_atomic(self.heartbeat_path, json.dumps({"pid": os.getpid(), "time": time.time()}))
 
-    def heartbeat_age(self):
-        """Seconds since the last heartbeat (infinite if there is none)."""
-        try:
-            return time.time() - json.loads(self.heartbeat_path.read_text())["time"]
-        except (OSError, ValueError, KeyError):
-            return float("inf")
 
     def request_cancel(self):
         write_atomic(self.folder / "cancel", _now())
@@ -499,9 +493,9 @@ def _queue_lock(root):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def _jobs(store, status=None):
+def _jobs(store):
     """Manifests of every job (a full scan: for idempotency keys and the start-up check)."""
-    return [m for m in store.list() if "job" in m and (status is None or m["status"] == status)]
+    return [m for m in store.list() if "job" in m]
 
 
 # The queue's index, so that workers polling it read a folder listing, not every manifest:

@@ -6,7 +6,6 @@ back to ``tmp_path`` (with the vehicle files copied next to them), so each messa
 is checked against the real path of the file that was read.
 """
 
-import copy
 import json
 import math
 import shutil

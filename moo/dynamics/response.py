@@ -89,7 +89,7 @@ def frequency_response(M, C, K, inputs, delays, outputs, feedthrough, grid, ampl
     grid : FrequencyGrid
         The lines used.
     """
-    n, m = K.shape[0], M.shape[0]
+    n = K.shape[0]
     lam, V, W, modal = modal_form(M, C, K)
     if callable(grid):
         grid = grid(lam)

@@ -1,11 +1,10 @@
 """The modal (pole–residue) frequency response against a direct solve, and robustness."""
 
 import numpy as np
-import pytest
 from conftest import random_designs
 
 from moo.dynamics.grid import gauss_log_grid
-from moo.dynamics.metrics import Settings, evaluate_vehicle
+from moo.dynamics.metrics import evaluate_vehicle
 from moo.dynamics.response import direct_response, frequency_response
 from moo.dynamics.track import track_spectrum
 from moo.dynamics.vehicle import assemble, stage_values

@@ -26,12 +26,17 @@ async function api(path, options = {}) {
 }
 
 // ------------------------------------------------------------------ formatting
-function fmt(v) {
+function fmt(v, exponent) {  // 5 significant digits; exponent form for large or small magnitudes
   if (v === null || v === undefined || v === "") return "";
   if (typeof v !== "number") return String(v);
   if (v === 0) return "0";
   const a = Math.abs(v);
-  return a >= 1e5 || a < 1e-3 ? v.toExponential(4) : v.toPrecision(5);
+  if (exponent === undefined) exponent = a >= 1e5 || a < 1e-3;
+  return exponent ? v.toExponential(4) : v.toPrecision(5);
+}
+function columnFormat(values) {  // one form for a whole table column
+  const big = values.some((v) => typeof v === "number" && v !== 0 && (Math.abs(v) >= 1e5 || Math.abs(v) < 1e-3));
+  return (v) => fmt(v, big);
 }
 function short(v) {  // a bound or a limit: 4 significant digits, no trailing zeros
   const a = Math.abs(v), n = Number(v.toPrecision(4));
@@ -286,8 +291,9 @@ function drawTable(front, sort) {
   const rows = front.rows.map((r, i) => ({ r, i }));
   if (sort) rows.sort((a, b) => sort.dir * (a.r[sort.col] - b.r[sort.col]));
   const chosen = front.chosen ? front.chosen.index : -1;
+  const format = Object.fromEntries(cols.map((c) => [c, columnFormat(front.data[c])]));
   $("#front-table tbody").replaceChildren(...rows.map(({ r, i }) =>
-    el("tr", { class: i === chosen ? "chosen" : "" }, ...cols.map((c) => el("td", {}, fmt(r[c]))))));
+    el("tr", { class: i === chosen ? "chosen" : "" }, ...cols.map((c) => el("td", {}, format[c](r[c]))))));
   $("#front-count").textContent = `(${front.rows.length} designs)`;
 }
 
