@@ -137,3 +137,16 @@ def test_a_finished_job_leaves_no_heartbeat(tmp_path):
     assert work_once(store) == "hb"
     assert not run.heartbeat_path.exists()
     assert recover_jobs(store) == [] and manifest(store, "hb")["status"] == "completed"
+
+
+def test_a_job_evaluated_on_dask_gives_the_serial_result(tmp_path):
+    from moo.runs import start_run
+
+    store = RunStore(tmp_path / "runs")
+    submit_run(SPEC, {"pop": 12, "gen": 3, "seed": 4}, name="on-dask", workers=2, root=store.root)
+    assert work_once(store, dask="local") == "on-dask"  # as `moo serve --dask local` workers do
+    m = manifest(store, "on-dask")
+    assert m["status"] == "completed" and m["backend"].startswith("dask")
+    reference = start_run(SPEC, {"pop": 12, "gen": 3, "seed": 4}, name="serial", root=tmp_path / "ref")
+    for name in ("front.csv", "evaluations.csv"):
+        assert (store.root / "on-dask" / name).read_bytes() == (reference.folder / name).read_bytes()
