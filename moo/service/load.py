@@ -13,7 +13,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -73,15 +72,16 @@ def service_benchmark(clients=20, requests=2000, problem="younesian2009.toml", p
     port = _free_port()
     url = f"http://127.0.0.1:{port}"
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
-    log = open(Path(runs_dir) / "server.log", "ab")
+    log = tempfile.TemporaryFile()  # the server's output, shown if it fails
     server = subprocess.Popen([sys.executable, "-m", "moo.cli", "serve", "--port", str(port), "--workers", "1",
                                "--runs-dir", str(runs_dir)], env=env, stdout=log, stderr=log)
     try:
-        _wait(lambda: httpx.get(url + "/openapi.json", timeout=1).status_code == 200, server, "the server")
+        _wait(lambda: httpx.get(url + "/openapi.json", timeout=1).status_code == 200, server, "the server", log)
         run_id = httpx.post(url + "/api/runs", json={"problem": problem, "pop": pop, "gen": gen},
                             timeout=30).json()["id"]
         status = url + f"/api/runs/{run_id}"
-        _wait(lambda: httpx.get(status, timeout=5).json()["progress"]["generation"] >= 2, server, "generation 2")
+        _wait(lambda: httpx.get(status, timeout=5).json()["progress"]["generation"] >= 2, server, "generation 2",
+              log)
         before = httpx.get(status, timeout=5).json()
         out = measure(url, [f"/api/runs/{run_id}", f"/api/runs/{run_id}/front"], clients, requests)
         after = httpx.get(status, timeout=5).json()
@@ -103,13 +103,15 @@ def service_benchmark(clients=20, requests=2000, problem="younesian2009.toml", p
             tmp.cleanup()
 
 
-def _wait(cond, proc, what, timeout=120):
+def _wait(cond, proc, what, log, timeout=120):
     import httpx
 
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
         if proc.poll() is not None:
-            raise RuntimeError(f"moo serve exited ({proc.returncode}) while waiting for {what}")
+            log.seek(0)
+            raise RuntimeError(f"moo serve exited ({proc.returncode}) while waiting for {what}: "
+                               f"{log.read().decode(errors='replace')[-2000:]}")
         try:
             if cond():
                 return
