@@ -40,7 +40,7 @@ import shutil
 import signal
 import threading
 import time
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -426,8 +426,9 @@ class RunStore:
             raise
         return Run(self.root / run_id)
 
-    def create_study(self, kind, base_id, manifest, files=None):
-        """A study folder (sweep or deviation) with its manifest (and ``files``)."""
+    def create_study(self, kind, base_id, manifest, spec=None):
+        """A study folder (sweep or deviation) with its manifest, and with ``spec`` its
+        exact problem as ``problem.toml`` (vehicle inlined)."""
         def text(run_id):
             m = {"id": run_id, "kind": kind, "created": _now(), "updated": _now(), "pid": os.getpid(),
                  "versions": _versions(), **manifest}
@@ -435,7 +436,8 @@ class RunStore:
                 m.pop("job", None)
             return json.dumps(m, indent=2, default=_json_default)
 
-        return self._new_folder(base_id, {**(files or {}), "run.json": text})
+        files = {"problem.toml": lambda _: _toml(problem_document(spec, spec.algorithm))} if spec else {}
+        return self._new_folder(base_id, {**files, "run.json": text})
 
     def create(self, spec, settings, backend_name, name=None, status="running", job=None):
         """A new run folder: manifest, exact problem, evaluation log header."""
@@ -481,16 +483,19 @@ class JobStateError(RunError):
 
 
 @contextlib.contextmanager
-def _queue_lock(root):
+def _flock(path, wait=True):
+    """Hold an exclusive ``flock`` on ``path`` (freed by any death of its holder); with
+    ``wait=False``, BlockingIOError when another process holds it."""
     import fcntl
 
-    root.mkdir(parents=True, exist_ok=True)
-    with open(root / ".queue.lock", "a") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        yield
+
+
+def _queue_lock(root):
+    return _flock(Path(root) / ".queue.lock")
 
 
 def _jobs(store):
@@ -533,7 +538,6 @@ def enqueue(store, create, workers=None, idempotency_key=None, request_hash=None
 
     Returns ``(run, created)``: with an ``idempotency_key`` already used by the same
     request, the existing job and False. Raises QueueFull or IdempotencyConflict."""
-    limit = QUEUE_LIMIT if limit is None else limit
     with _queue_lock(store.root):
         if idempotency_key is not None:
             for m in _jobs(store):
@@ -564,7 +568,7 @@ def submit_run(spec, algorithm=None, name=None, workers=None, idempotency_key=No
     validates (algorithm settings, algorithm against problem). Returns ``(run, created)``."""
     from .parallel import SerialBackend
 
-    settings = replace(spec.algorithm, **{k: v for k, v in (algorithm or {}).items() if v is not None})
+    settings = spec.algorithm.overridden(algorithm)
     settings.validated()
     optimize.build(settings, SuspensionProblem(spec, SerialBackend()))
     store = RunStore(root)
@@ -575,20 +579,11 @@ def submit_run(spec, algorithm=None, name=None, workers=None, idempotency_key=No
 @contextlib.contextmanager
 def service_lock(root):
     """Held by the one ``moo serve`` of a run store for its lifetime (freed by any death)."""
-    import fcntl
-
-    root = Path(root)
-    root.mkdir(parents=True, exist_ok=True)
-    fh = open(root / ".service.lock", "a")
     try:
-        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with _flock(Path(root) / ".service.lock", wait=False):
+            yield
     except BlockingIOError:
-        fh.close()
         raise RunError(f"another `moo serve` is serving the run store {root}") from None
-    try:
-        yield
-    finally:
-        fh.close()
 
 
 def claim_next(store):
@@ -634,9 +629,8 @@ def cancel_job(store, run_id):
         if "job" not in m and status == "running":
             raise JobStateError(f"run {run_id!r} is executed by process {m.get('pid')} outside the service "
                                 f"(`moo run`); stop it there (Ctrl-C)")
-        if status in ("queued", "interrupted"):
+        if status in ("queued", "interrupted"):  # no worker holds it (claims take this lock)
             _unmark_queued(store, run_id)
-            run.request_cancel()
             return run.update(status="cancelled")
         if status == "running":
             run.request_cancel()
@@ -835,7 +829,7 @@ def start_run(problem, algorithm=None, workers=None, dask=None, name=None, root=
     Run
     """
     spec = as_spec(problem, **(operating or {}))
-    settings = replace(spec.algorithm, **{k: v for k, v in (algorithm or {}).items() if v is not None})
+    settings = spec.algorithm.overridden(algorithm)
     settings.validated()
     backend = make_backend(workers, dask)  # fails before any folder exists
     try:

@@ -277,6 +277,10 @@ class AlgorithmSettings:
     partitions: int = 12
     starts: int = 8
 
+    def overridden(self, overrides=None):
+        """A copy with the given fields (None values keep this one's)."""
+        return replace(self, **{k: v for k, v in (overrides or {}).items() if v is not None})
+
     def validated(self, file="<command line>", key="algorithm"):
         """Check ranges; return self. Raises SpecError naming the key."""
         def err(k, msg):

@@ -10,19 +10,16 @@ tabulates every metric (seed 003, Tables 3–4).
 from __future__ import annotations
 
 import itertools
-import re
-
 import os
+import re
 
 import numpy as np
 import pandas as pd
-import tomli_w
 
 from .dynamics.metrics import metric_names
 from .evaluation import as_spec, evaluate
 from .optimize import knee_point
 from .runs import RunError, RunStore, enqueue, resume_run, start_run
-from .spec import problem_document
 
 
 MAX_VALUES = 1000  # values of one swept parameter
@@ -198,8 +195,7 @@ def plan_sweep(problem, speeds, eccentricities, track_classes, algorithm=None, r
     for v, e, c in conditions:  # every condition valid before anything runs
         spec.with_operating(v, e, c)
     algorithm = {k: v for k, v in (algorithm or {}).items() if v is not None}
-    from dataclasses import replace
-    replace(spec.algorithm, **algorithm).validated()
+    spec.algorithm.overridden(algorithm).validated()
     import datetime as _dt
     stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%d-%H%M%S")
     base = name or f"sweep-{spec.name}-{stamp}"
@@ -208,14 +204,14 @@ def plan_sweep(problem, speeds, eccentricities, track_classes, algorithm=None, r
         raise ValueError(f"sweep id {base!r} is too long: condition run ids would reach {longest} "
                          f"characters (at most 128)")
     inline = not isinstance(problem, (str, os.PathLike))
-    files = {"problem.toml": lambda _: tomli_w.dumps(problem_document(spec, spec.algorithm))} if inline else {}
     sweep_run = store.create_study("sweep", base, {
         "problem": spec.name, "problem_file": None if inline else str(problem), "status": status,
         "var_names": spec.var_names,
         "conditions": conditions, "overrides": algorithm, "rule": rule,
         "algorithm": {**vars(spec.algorithm), **algorithm}, "job": job,
         "progress": {"generation": 0, "evaluations": 0, "feasible": 0, "hypervolume": 0.0,
-                     "elapsed": 0.0, "conditions_done": 0, "conditions": len(conditions)}}, files)
+                     "elapsed": 0.0, "conditions_done": 0, "conditions": len(conditions)}},
+        spec if inline else None)
     return sweep_run
 
 

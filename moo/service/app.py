@@ -16,7 +16,6 @@ import json
 import math
 import threading
 import tomllib
-from dataclasses import replace
 from functools import lru_cache
 from pathlib import Path
 
@@ -42,6 +41,11 @@ class ApiError(Exception):
     def __init__(self, status, error, detail=None):
         super().__init__(error)
         self.status, self.error, self.detail = status, error, detail
+
+
+def _unprocessable(field, message, error="invalid request"):
+    """A 422 naming the request field at fault."""
+    return ApiError(422, error, [{"field": field, "message": message}])
 
 
 def is_loopback(host):
@@ -208,7 +212,7 @@ def create_app(runs_dir="runs", problems_dir="problems", reports_dir="reports", 
                             status_code=500)
 
     @app.exception_handler(RequestValidationError)
-    async def _invalid(request, exc):
+    async def _request_invalid(request, exc):
         detail = [{"field": ".".join(str(p) for p in e["loc"] if p != "body") or "body",
                    "message": e["msg"].removeprefix("Value error, ")} for e in exc.errors()]
         return JSONResponse({"error": "invalid request", "detail": detail}, status_code=422)
@@ -236,28 +240,26 @@ def create_app(runs_dir="runs", problems_dir="problems", reports_dir="reports", 
         """The ProblemSpec of a request: a file of problems/ or an inline TOML document."""
         try:
             if req.problem is not None:
-                files = {p.name: p for p in problem_files(problems_dir)} | \
-                        {p.stem: p for p in problem_files(problems_dir)}
+                paths = problem_files(problems_dir)
+                files = {p.name: p for p in paths} | {p.stem: p for p in paths}
                 if req.problem not in files:
-                    raise ApiError(422, "invalid request", [{"field": "problem", "message":
-                                   f"unknown problem {req.problem!r}; expected one of "
-                                   f"{', '.join(sorted(p.name for p in problem_files(problems_dir)))}"}])
+                    raise _unprocessable("problem", f"unknown problem {req.problem!r}; expected one of "
+                                              f"{', '.join(p.name for p in paths)}")
                 spec = load_problem_spec(files[req.problem])
             else:
                 try:
                     doc = tomllib.loads(req.problem_toml)
                 except tomllib.TOMLDecodeError as exc:
-                    raise ApiError(422, "invalid request", [{"field": "problem_toml", "message":
-                                                             f"not valid TOML: {exc}"}]) from None
+                    raise _unprocessable("problem_toml", f"not valid TOML: {exc}") from None
                 spec = problem_from_dict(doc, "<problem_toml>", base_dir=problems_dir, confine_to=problems_dir)
         except SpecError as exc:
-            raise ApiError(422, "invalid problem", [{"field": "problem_toml" if req.problem_toml else "problem",
-                                                     "message": str(exc)}]) from None
+            field = "problem_toml" if req.problem_toml else "problem"
+            raise _unprocessable(field, str(exc), "invalid problem") from None
         return spec
 
     def check_limits(spec, req):
         """The size limits, on the settings the run will use (the request's, else the problem's)."""
-        a = replace(spec.algorithm, **{k: v for k, v in req.algorithm_overrides().items() if v is not None})
+        a = spec.algorithm.overridden(req.algorithm_overrides())
         directions = math.comb(a.partitions + len(spec.objectives) - 1, len(spec.objectives) - 1)
         for field, value, limit in (("pop", a.pop, MAX_POP), ("gen", a.gen, MAX_GEN),
                                     ("evaluations", a.evaluations or 0, MAX_POP * MAX_GEN),
@@ -265,14 +267,13 @@ def create_app(runs_dir="runs", problems_dir="problems", reports_dir="reports", 
                                     ("partitions", directions if a.name == "nsga3" else 0, MAX_POP)):
             if value > limit:
                 what = "reference directions" if field == "partitions" else "from the problem's [algorithm]"
-                raise ApiError(422, "invalid request", [{"field": field, "message":
-                               f"{value} ({what}); at most {limit}"}])
+                raise _unprocessable(field, f"{value} ({what}); at most {limit}")
 
     def queued(call):
         try:
             run, created = call()
         except (SpecError, ValueError) as exc:
-            raise ApiError(422, "invalid request", [{"field": _field_of(exc), "message": str(exc)}]) from None
+            raise _unprocessable(_field_of(exc), str(exc)) from None
         m = run.manifest()
         return JSONResponse({"id": run.id, "status": m["status"], "created": created},
                             status_code=202 if created else 200)
@@ -308,7 +309,7 @@ def create_app(runs_dir="runs", problems_dir="problems", reports_dir="reports", 
         try:
             spec = spec.with_operating(req.speed, req.eccentricity, req.track_class)
         except SpecError as exc:
-            raise ApiError(422, "invalid request", [{"field": _field_of(exc), "message": str(exc)}]) from None
+            raise _unprocessable(_field_of(exc), str(exc)) from None
         return queued(lambda: submit_run(spec, req.algorithm_overrides(), req.name, req.workers,
                                          req.idempotency_key, _request_hash(req), store.root))
 
@@ -318,20 +319,22 @@ def create_app(runs_dir="runs", problems_dir="problems", reports_dir="reports", 
 
         spec = spec_of(req)
         check_limits(spec, req)
+        try:
+            check_rule(req.design)
+        except ValueError as exc:
+            raise _unprocessable("design", str(exc)) from None
         values = {}
         for field in ("speed", "eccentricity", "track_class"):
             v = getattr(req, field)
             try:
                 values[field] = parse_values(v, field.replace("_", "-")) if isinstance(v, str) else v
-                check_rule(req.design)
             except ValueError as exc:
-                raise ApiError(422, "invalid request", [{"field": field if "design" not in str(exc) else "design",
-                                                         "message": str(exc)}]) from None
+                raise _unprocessable(field, str(exc)) from None
         classes = None if values["track_class"] is None else [int(c) for c in values["track_class"]]
         count = math.prod(len(v) for v in (values["speed"], values["eccentricity"], classes) if v)
         if count > MAX_CONDITIONS:
-            raise ApiError(422, "invalid request", [{"field": "speed", "message":
-                           f"{count} conditions (speed × eccentricity × track class); at most {MAX_CONDITIONS}"}])
+            raise _unprocessable("speed", f"{count} conditions (speed × eccentricity × track class); "
+                                    f"at most {MAX_CONDITIONS}")
         return queued(lambda: submit_sweep(spec, values["speed"], values["eccentricity"], classes,
                                            req.algorithm_overrides(), req.design, req.name, req.workers,
                                            req.idempotency_key, _request_hash(req), store.root))

@@ -44,7 +44,6 @@ class WorkerPool:
         self.store = RunStore(root)
         self.count, self.dask, self.stale_after = count, dask, stale_after
         self.procs = []
-        self.recovered = []
         self._stop = threading.Event()
         self._ready = threading.Event()
         self._thread = None
@@ -59,7 +58,10 @@ class WorkerPool:
 
     def start(self):
         """Re-queue the jobs a previous server left, then start the workers."""
-        self.recovered = recover_jobs(self.store, full=True)
+        recovered = recover_jobs(self.store, full=True)
+        if recovered:
+            sys.stderr.write(f"moo serve: {len(recovered)} job(s) left by the last server re-queued, to resume "
+                             f"from their checkpoints: {', '.join(recovered)}\n")
         self._thread = threading.Thread(target=self._supervise, name="moo-workers", daemon=True)
         self._thread.start()
         self._ready.wait(30)
