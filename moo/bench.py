@@ -9,10 +9,11 @@ import time
 
 import numpy as np
 
+from .decision import hypervolume, nondominated, objective_matrix, reference_point
+from .design import assembled, design_values
 from .dynamics.grid import trapezoid_log_grid
 from .dynamics.metrics import evaluate_vehicle
 from .dynamics.response import modal_form, state_matrix
-from .dynamics.vehicle import stage_values
 from .evaluation import as_spec, evaluate, evaluate_arrays
 
 NAIVE_LINES = 1200  # a plain log-spaced grid converged to 0.1 % (DESIGN §6: 1 000–1 500)
@@ -80,8 +81,7 @@ def run_benchmark(problem, designs=2000, naive_designs=40, seed=0, repeat=3, mem
 
     op = spec.operating
     Xn = X[:naive_designs]
-    vals = stage_values(spec.vehicle, {v.path: Xn[:, j] for j, v in enumerate(spec.variables)}, len(Xn))
-    args = (spec.vehicle, vals, op.speed, op.eccentricity, op.spectrum(), spec.analysis)
+    args = (spec.vehicle, design_values(spec, Xn), op.speed, op.eccentricity, op.spectrum(), spec.analysis)
     plain = trapezoid_log_grid(spec.analysis.band, NAIVE_LINES)
     t_naive, (m_naive, _, _) = _best_of(
         lambda: evaluate_vehicle(*args, grid=plain, response=naive_response), 1)
@@ -130,10 +130,7 @@ def _machine_calibration():
 
 def _lines_per_design(spec, X):
     op = spec.operating
-    vals = stage_values(spec.vehicle, {v.path: X[:, j] for j, v in enumerate(spec.variables)}, len(X))
-    from .dynamics.vehicle import assemble
-
-    asm = assemble(spec.vehicle, vals, op.speed, op.eccentricity)
+    asm, _ = assembled(spec, X)
     lam, *_ = modal_form(asm.M, asm.C, asm.K)
     xs = [c.at.x for c in spec.vehicle.contacts]
     grid = spec.analysis.grid(op.speed, (max(xs) - min(xs)) if spec.vehicle.delays else 0.0)(lam)
@@ -143,46 +140,38 @@ def _lines_per_design(spec, X):
 def reference_front(spec, points=20):
     """Feasible non-dominated set of a full-factorial grid of ``points``^n_var designs
     (log-spaced in ``log`` variables), evaluated in chunks. Returns (F, X, n_evaluated)."""
-    from .optimize import nondominated
-
     axes = [np.geomspace(v.lower, v.upper, points) if v.log else np.linspace(v.lower, v.upper, points)
             for v in spec.variables]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(axes))
     F_all, X_all = [], []
     for start in range(0, len(grid), 20_000):
         X = grid[start:start + 20_000]
-        metrics, feasible, _ = evaluate_arrays(spec, X)
-        F = np.column_stack([metrics[o] for o in spec.objectives])[feasible]
+        result = evaluate_arrays(spec, X)
+        F = objective_matrix(result.metrics, spec.objectives, spec.maximize)[result.feasible]
         keep = nondominated(F)
         F_all.append(F[keep])
-        X_all.append(X[feasible][keep])
+        X_all.append(X[result.feasible][keep])
     F, X = np.concatenate(F_all), np.concatenate(X_all)
     keep = nondominated(F)
     return F[keep], X[keep], len(grid)
 
 
-def normalised_hypervolume(F, ideal, nadir, reference=1.1):
-    from pymoo.indicators.hv import HV
-
-    scale = np.where(nadir > ideal, nadir - ideal, 1.0)
-    return float(HV(ref_point=np.full(F.shape[1], reference))((np.asarray(F) - ideal) / scale))
-
-
 def run_front_benchmark(problem, points=20, out=print):
     """NSGA-II at its default budget against a dense-grid reference front.
 
-    Prints the hypervolume ratio (objectives normalised by the reference front's ideal
-    and nadir, reference point 1.1) and the evaluations needed to reach 99 %.
+    Prints the hypervolume ratio (box from the reference front's ideal to 1.1 × its
+    ideal–nadir span) and the evaluations needed to reach 99 %.
     """
-    from .optimize import build, nondominated, run_generations
+    from .optimize import build, run_generations
     from .problem import SuspensionProblem
 
     spec = as_spec(problem)
     t0 = time.perf_counter()
     F_ref, _, n_grid = reference_front(spec, points)
     t_ref = time.perf_counter() - t0
-    ideal, nadir = F_ref.min(axis=0), F_ref.max(axis=0)
-    hv_ref = normalised_hypervolume(F_ref, ideal, nadir)
+    ideal = F_ref.min(axis=0)
+    reference = reference_point(ideal, F_ref.max(axis=0))
+    hv_ref = hypervolume(F_ref, ideal, reference)
 
     prob = SuspensionProblem(spec)
     algo = build(spec.algorithm, prob)
@@ -191,11 +180,11 @@ def run_front_benchmark(problem, points=20, out=print):
 
     def on_generation(alg):
         nonlocal archive
-        for X, metrics, feasible, _ in prob.drain():
-            F = np.column_stack([metrics[o] for o in spec.objectives])[feasible]
+        for _, result in prob.drain():
+            F = objective_matrix(result.metrics, spec.objectives, spec.maximize)[result.feasible]
             archive = np.concatenate([archive, F])
         archive = archive[nondominated(archive)] if len(archive) else archive
-        history.append((alg.evaluator.n_eval, normalised_hypervolume(archive, ideal, nadir) if len(archive) else 0.0))
+        history.append((alg.evaluator.n_eval, hypervolume(archive, ideal, reference)))
 
     t1 = time.perf_counter()
     run_generations(algo, on_generation)

@@ -11,7 +11,7 @@ import numpy as np
 
 def _json(obj):
     """Strict JSON: non-finite numbers (a non-physical design's metrics) become null."""
-    from .report_text import finite_json
+    from .reports.text import finite_json
 
     return json.dumps(finite_json(obj), indent=2, allow_nan=False)
 
@@ -51,7 +51,7 @@ def _spec(args):
 
 def cmd_evaluate(args):
     from .evaluation import evaluate
-    from .report_text import evaluation_json, evaluation_table
+    from .reports.text import evaluation_json, evaluation_table
 
     spec = _spec(args)
     design = _set_pairs(args.set, spec)
@@ -108,7 +108,9 @@ def cmd_bench(args):
 
 def _progress_line(p):
     """Live progress on stderr: rewritten in place on a terminal, every 10th generation otherwise."""
-    hv = f"{p['hypervolume']:.4f}" if p["feasible"] else "-"
+    from .reports.text import hypervolume_text
+
+    hv = f"{hypervolume_text(p['hypervolume']):>8s}" if p["feasible"] else "-"
     text = (f"gen {p['generation']:4d}  evaluations {p['evaluations']:7d}  feasible "
             f"{p['feasible']:7d}  hypervolume {hv}  elapsed {p['elapsed']:7.1f} s")
     if sys.stderr.isatty():
@@ -139,10 +141,10 @@ def cmd_resume(args):
     from .runs import RunStore, resume_run
 
     if RunStore(args.runs_dir).open(args.id).kind == "sweep":
-        from .studies import sweep
+        from .studies import run_sweep
 
-        run = sweep(None, None, None, None, workers=args.workers, dask=args.dask, root=args.runs_dir,
-                    sweep_id=args.id, on_progress=lambda d, t: sys.stderr.write(f"conditions {d}/{t} done\n"))
+        run = run_sweep(args.id, workers=args.workers, dask=args.dask, root=args.runs_dir,
+                        on_progress=lambda d, t: sys.stderr.write(f"conditions {d}/{t} done\n"))
         _print_sweep(run)
         return 0
 
@@ -156,7 +158,7 @@ def cmd_resume(args):
 
 
 def cmd_runs(args):
-    from .report_text import runs_table
+    from .reports.text import runs_table
     from .runs import RunStore
 
     print(runs_table(RunStore(args.runs_dir).list()))
@@ -164,7 +166,7 @@ def cmd_runs(args):
 
 
 def cmd_show(args):
-    from .report_text import run_summary
+    from .reports.text import run_summary
     from .runs import RunStore
 
     store = RunStore(args.runs_dir)
@@ -207,28 +209,31 @@ def cmd_sweep(args):
         sys.stderr.write(f"conditions {done}/{total} done\n")
         sys.stderr.flush()
 
-    run = sweep(args.problem, speeds, ecc, classes, overrides, workers=args.workers, dask=args.dask,
-                rule=args.design, name=args.name, root=args.runs_dir, on_progress=progress)
+    run = sweep(args.problem, speeds, ecc, classes, overrides, rule=args.design, name=args.name,
+                root=args.runs_dir, workers=args.workers, dask=args.dask, on_progress=progress)
     _print_sweep(run)
     return 0
 
 
 def _print_sweep(run):
+    from .units import display_unit, shown
+
     table = run.table("sweep.csv")
     spec_vars = [c for c in run.manifest().get("var_names", []) if c in table.columns]
     cols = ["speed", "eccentricity", "track_class", "feasible", *spec_vars, "aw_max", "tau_peak_max"]
-    shown = table[cols].copy()
-    shown["tau_peak_max"] = shown["tau_peak_max"] * 1e-6
-    shown = shown.rename(columns={"speed": "speed [m/s]", "eccentricity": "e [m]", "track_class": "class",
-                                  "aw_max": "aw_max [m/s²]", "tau_peak_max": "tau_peak_max [MPa]"})
-    print(shown.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    out = table[cols].copy()
+    names = {"speed": "speed [m/s]", "eccentricity": "e [m]", "track_class": "class"}
+    for metric in ("aw_max", "tau_peak_max"):
+        out[metric] = shown(metric, out[metric])
+        names[metric] = f"{metric} [{display_unit(metric)[0]}]"
+    print(out.rename(columns=names).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     m = run.manifest()
     print(f"sweep {run.id} {m['status']}: {m.get('feasible_conditions', 0)}/{len(table)} conditions "
           f"with a feasible design; stored in {run.folder}")
 
 
 def cmd_deviation(args):
-    from .report_text import deviation_tables
+    from .reports.text import deviation_tables
     from .studies import deviation, parse_values
 
     try:

@@ -1,15 +1,18 @@
-"""Design vectors of a problem → every metric, feasibility and reason (``moo.evaluate``)."""
+"""Design vectors of a problem → every metric, physical validity, feasibility and reason
+(``moo.evaluate``): the one place a design is judged feasible or not."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
 
-from .dynamics.metrics import evaluate_vehicle, metric_names, metric_unit
-from .dynamics.vehicle import stage_values
+from .design import design_values
+from .dynamics.metrics import evaluate_vehicle, metric_names
 from .spec import ProblemSpec, load_problem_spec, wire_diameter_limit
+from .units import format_value
 
 
 def as_spec(problem, speed=None, eccentricity=None, track_class=None):
@@ -42,23 +45,50 @@ def design_matrix(spec, X):
     return X
 
 
-def evaluate_arrays(spec, X, chunk=1000):
-    """Evaluate designs; the array form behind :func:`evaluate`.
+class Evaluated(NamedTuple):
+    """What the evaluator returns for a batch of designs.
 
-    Returns
-    -------
     metrics : dict[str, ndarray]
-        Every metric (SI), (n,) each.
+        Every metric (SI), (n,) each; NaN for non-physical designs.
     feasible : ndarray (n,), bool
         Physically valid and every constraint met.
     reason : list[str]
         Empty where feasible; otherwise every cause, joined by "; ".
+    valid : ndarray (n,), bool
+        Physically valid: physical values, stable, non-singular, every metric finite
+        (constraints aside). Optimizers penalise the designs that are not.
     """
+
+    metrics: dict
+    feasible: np.ndarray
+    reason: list
+    valid: np.ndarray
+
+
+def evaluate_arrays(spec, X, chunk=1000):
+    """Evaluate designs; the array form behind :func:`evaluate`. Returns :class:`Evaluated`."""
     X = design_matrix(spec, X)
+    X_eval, nonphysical, reasons = _physical_values(spec, X)
+    op = spec.operating
+    metrics, valid, why = evaluate_vehicle(spec.vehicle, design_values(spec, X_eval), op.speed,
+                                           op.eccentricity, op.spectrum(), spec.analysis, chunk=chunk)
+    for k in metrics:
+        metrics[k][nonphysical] = np.nan
+    valid &= ~nonphysical
+    for i in np.flatnonzero(~valid & ~nonphysical):
+        reasons[i].append(why[i])
+    _constraint_reasons(spec, metrics, valid, reasons)
+    reason = ["; ".join(r) for r in reasons]
+    feasible = np.array([not r for r in reason], dtype=bool)
+    return Evaluated(metrics, feasible, reason, valid)
+
+
+def _physical_values(spec, X):
+    """Designs with non-physical values (≤ 0, non-finite, wire not thinner than its coil)
+    flagged, with their reasons, and replaced by a stand-in (mid-bounds) value so the batch
+    stays whole; their metrics are blanked afterwards, so no row shows another's numbers."""
     n = len(X)
     reasons = [[] for _ in range(n)]
-    # Non-physical values are infeasible; they are evaluated at a stand-in design (to keep
-    # the batch whole) whose metrics are then blanked, so no row shows another's numbers.
     X_eval = X.copy()
     nonphysical = np.zeros(n, dtype=bool)
     for j, v in enumerate(spec.variables):
@@ -70,27 +100,20 @@ def evaluate_arrays(spec, X, chunk=1000):
             reasons[i].append(f"{v.name} = {X[i, j]:g} {v.unit} is not a physical value".replace("  ", " "))
         X_eval[bad, j] = 0.5 * (v.lower + v.upper)
         nonphysical |= bad
-    values = stage_values(spec.vehicle, {v.path: X_eval[:, j] for j, v in enumerate(spec.variables)}, n)
-    op = spec.operating
-    metrics, valid, why = evaluate_vehicle(spec.vehicle, values, op.speed, op.eccentricity,
-                                           op.spectrum(), spec.analysis, chunk=chunk)
-    for k in metrics:
-        metrics[k][nonphysical] = np.nan
-    valid &= ~nonphysical
-    for i in np.flatnonzero(~valid & ~nonphysical):
-        reasons[i].append(why[i])
+    return X_eval, nonphysical, reasons
+
+
+def _constraint_reasons(spec, metrics, valid, reasons):
+    """Append '<metric> <value> > <limit>' for every violated limit of a valid design."""
     for c in spec.constraints:
         value = metrics[c.metric]
-        for limit, over, sign in ((c.max, value > c.max if c.max is not None else None, ">"),
-                                  (c.min, value < c.min if c.min is not None else None, "<")):
+        for limit, sign in ((c.max, ">"), (c.min, "<")):
             if limit is None:
                 continue
+            over = value > limit if sign == ">" else value < limit
             for i in np.flatnonzero(over & valid):
                 reasons[i].append(f"{c.metric} {format_value(c.metric, value[i])} {sign} "
                                   f"{format_value(c.metric, limit)}")
-    reason = ["; ".join(r) for r in reasons]
-    feasible = np.array([not r for r in reason])
-    return metrics, feasible, reason
 
 
 def evaluate(problem, X, *, speed=None, eccentricity=None, track_class=None):
@@ -114,58 +137,9 @@ def evaluate(problem, X, *, speed=None, eccentricity=None, track_class=None):
     """
     spec = as_spec(problem, speed, eccentricity, track_class)
     Xm = design_matrix(spec, X)
-    metrics, feasible, reason = evaluate_arrays(spec, Xm)
+    metrics, feasible, reason, _ = evaluate_arrays(spec, Xm)
     df = pd.DataFrame(Xm, columns=spec.var_names)
     df = pd.concat([df, pd.DataFrame({k: metrics[k] for k in metric_names(spec.vehicle)})], axis=1)
     df["feasible"] = feasible
     df["reason"] = reason
     return df
-
-
-DISPLAY = {"Pa": ("MPa", 1e-6), "m": ("mm", 1e3)}
-
-
-def format_value(metric, value):
-    """A metric value with its unit, in the unit engineers read (MPa, mm)."""
-    unit = metric_unit(metric)
-    shown, scale = DISPLAY.get(unit, (unit, 1.0))
-    text = f"{value * scale:.4g}"
-    return text if shown == "-" else f"{text} {shown}"
-
-
-def acceleration_psd(spec, design, f, weighting=None):
-    """Car-body acceleration PSDs of one design at every evaluation point.
-
-    Parameters
-    ----------
-    spec : ProblemSpec
-    design : dict or array_like
-        Variable name → value (SI), or a vector in ``[design]`` order.
-    f : array_like
-        Frequencies, Hz.
-    weighting : str, optional
-        "wk", "wd" or "wk-asymptotic" to apply |W(f)|²; None for unweighted.
-
-    Returns
-    -------
-    dict[str, ndarray]
-        Point name → S_a(f) in (m/s²)²/Hz.
-    """
-    from .dynamics.comfort import WEIGHTINGS
-    from .dynamics.grid import FrequencyGrid
-    from .dynamics.response import frequency_response
-    from .dynamics.vehicle import assemble
-
-    x = np.array([design[n] for n in spec.var_names]) if isinstance(design, dict) else np.asarray(design, float)
-    values = stage_values(spec.vehicle, {v.path: x[None, j] for j, v in enumerate(spec.variables)}, 1)
-    op = spec.operating
-    asm = assemble(spec.vehicle, values, op.speed, op.eccentricity)
-    f = np.asarray(f, dtype=float)
-    sp = op.spectrum()
-    H, _, _ = frequency_response(asm.M, asm.C, asm.K, asm.inputs, asm.delays, asm.point_rows,
-                                 np.zeros((len(asm.point_rows), len(asm.delays))),
-                                 FrequencyGrid(f, np.ones_like(f)))
-    S = np.abs(H[0]) ** 2 * sp.temporal_psd_hz(f, op.speed) * (2 * np.pi * f) ** 4
-    if weighting is not None:
-        S = S * WEIGHTINGS[weighting](f)
-    return dict(zip(spec.vehicle.points, S))

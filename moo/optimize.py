@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pymoo.algorithms.moo.nsga2 import NSGA2
 from pymoo.algorithms.moo.nsga3 import NSGA3
 from pymoo.algorithms.soo.nonconvex.ga import GA
-from pymoo.indicators.hv import HV
 from pymoo.operators.crossover.sbx import SBX
 from pymoo.operators.mutation.pm import PM
-from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
 from pymoo.util.ref_dirs import get_reference_directions
 
 from .spec import SpecError
@@ -35,6 +35,11 @@ def make_algorithm(settings, n_obj):
     raise SpecError("<algorithm>", "algorithm.name", f"{settings.name!r} has no pymoo generation loop")
 
 
+def reference_direction_count(partitions, n_obj):
+    """Das–Dennis reference directions of NSGA-III: C(partitions + n_obj − 1, n_obj − 1)."""
+    return math.comb(partitions + n_obj - 1, n_obj - 1)
+
+
 def _need(ok, name, what, n_obj):
     if not ok:
         raise SpecError("<algorithm>", "algorithm.name", f"{name} needs {what}; the problem has {n_obj}")
@@ -43,61 +48,6 @@ def _need(ok, name, what, n_obj):
 def termination(settings):
     """pymoo termination: an evaluation budget when set, else a generation count."""
     return ("n_evals", settings.evaluations) if settings.evaluations else ("n_gen", settings.gen)
-
-
-class HypervolumeTracker:
-    """Hypervolume of the feasible non-dominated set during a run (DESIGN §7).
-
-    Objectives are normalised by the ideal and nadir of the first generation with
-    feasible designs; when that generation's front is a single point (no range to
-    normalise by), by the first generation whose front spans a range in every objective
-    (with one objective: whose feasible designs span a range). Reference point 1.1 in
-    every objective. 0 until a normalisation exists.
-    """
-
-    def __init__(self, reference=1.1):
-        self.reference, self.ideal, self.nadir = reference, None, None
-
-    def __call__(self, front, feasible=None):
-        """front: (n, n_obj) feasible non-dominated objectives so far; feasible: the
-        feasible objectives of the latest generation (used with one objective)."""
-        front = np.asarray(front, dtype=float)
-        if self.ideal is None:
-            span = front if front.shape[1] > 1 or feasible is None else np.asarray(feasible, dtype=float)
-            if len(span) and np.all(span.max(axis=0) > span.min(axis=0)):
-                self.ideal, self.nadir = span.min(axis=0), span.max(axis=0)
-        if self.ideal is None or not len(front):
-            return 0.0
-        Z = (front - self.ideal) / (self.nadir - self.ideal)
-        return float(HV(ref_point=np.full(front.shape[1], self.reference))(Z))
-
-
-def nondominated(F):
-    """Indices of the non-dominated rows of F."""
-    if len(F) == 0:
-        return np.array([], dtype=int)
-    return np.asarray(NonDominatedSorting().do(np.asarray(F), only_non_dominated_front=True))
-
-
-def knee_point(F):
-    """Index of the knee of a front (DESIGN §7): with two objectives, normalised by the
-    front's ideal and nadir, the point farthest from the line through the extremes; with
-    more, the point nearest the ideal."""
-    F = np.asarray(F, dtype=float)
-    if not len(F):
-        return None
-    lo, hi = F.min(axis=0), F.max(axis=0)
-    Z = (F - lo) / np.where(hi > lo, hi - lo, 1.0)
-    if len(F) <= 2:
-        return int(np.argmin(Z.sum(axis=1)))
-    if F.shape[1] != 2:
-        return int(np.argmin(np.linalg.norm(Z, axis=1)))
-    a, b = Z[np.argmin(Z[:, 0])], Z[np.argmin(Z[:, 1])]
-    d = b - a
-    if not np.any(d):
-        return int(np.argmin(Z.sum(axis=1)))
-    dist = np.abs(d[0] * (Z[:, 1] - a[1]) - d[1] * (Z[:, 0] - a[0])) / np.hypot(*d)
-    return int(np.argmax(dist))
 
 
 class MultiStartSLSQP:
@@ -136,7 +86,7 @@ class MultiStartSLSQP:
                 out = {}
                 p._evaluate(x, out)
                 self.n_eval += 1
-                seen[key] = (out["F"][0, 0], out["G"][0], bool(p.batches[-1][2][0]))
+                seen[key] = (out["F"][0, 0], out["G"][0], bool(p.batches[-1][1].feasible[0]))
             return seen[key]
 
         cons = [{"type": "ineq", "fun": (lambda u, j=j: -evaluate(u)[1][j])} for j in range(p.n_ieq_constr)]

@@ -10,7 +10,7 @@ import os
 
 import numpy as np
 
-from .evaluation import evaluate_arrays
+from .evaluation import Evaluated, evaluate_arrays
 
 
 class BackendError(RuntimeError):
@@ -18,10 +18,10 @@ class BackendError(RuntimeError):
 
 
 def _merge(parts):
-    metrics = {k: np.concatenate([p[0][k] for p in parts]) for k in parts[0][0]}
-    feasible = np.concatenate([p[1] for p in parts])
-    reason = [r for p in parts for r in p[2]]
-    return metrics, feasible, reason
+    """One :class:`~moo.evaluation.Evaluated` from the chunks' results, in order."""
+    return Evaluated({k: np.concatenate([p.metrics[k] for p in parts]) for k in parts[0].metrics},
+                     np.concatenate([p.feasible for p in parts]), [r for p in parts for r in p.reason],
+                     np.concatenate([p.valid for p in parts]))
 
 
 class SerialBackend:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pymoo.core.problem import Problem
 
+from .decision import objective_matrix
 from .evaluation import as_spec
 from .parallel import SerialBackend
 
@@ -18,9 +19,10 @@ class SuspensionProblem(Problem):
 
     Search variables are the design variables, in log10 for variables marked ``log``
     (the dampings), so that the operators explore decades evenly. Objectives are the
-    spec's metrics (minimized); constraints are g = value/limit − 1 (≤ 0 feasible) for
-    ``max`` limits and 1 − value/limit for ``min`` limits. Designs the physics rejects
-    (unstable, singular, non-finite, non-physical) get PENALTY_OBJECTIVE objectives and a
+    spec's metrics, maximised ones as −value (:func:`moo.decision.objective_matrix`);
+    constraints are g = (value − limit)/|limit| (≤ 0 feasible) for ``max`` limits and its
+    negative for ``min`` limits. Designs the evaluator finds physically invalid (unstable,
+    singular, non-finite, non-physical) get PENALTY_OBJECTIVE objectives and a
     PENALTY_VIOLATION on every constraint.
 
     Every evaluated batch, with all metrics, is kept in ``batches`` until the run store
@@ -35,6 +37,7 @@ class SuspensionProblem(Problem):
         hi = np.array([v.upper for v in spec.variables])
         self.var_names = spec.var_names
         self.objective_names = list(spec.objectives)
+        self.maximize = tuple(spec.maximize)
         self._limits = [(c.metric, c.max, 1.0) for c in spec.constraints if c.max is not None] + \
                        [(c.metric, c.min, -1.0) for c in spec.constraints if c.min is not None]
         self.constraint_names = [f"{m} {'<=' if s > 0 else '>='} {lim:g}" for m, lim, s in self._limits]
@@ -60,38 +63,46 @@ class SuspensionProblem(Problem):
 
     def _evaluate(self, x, out, *args, **kwargs):
         X = self.to_physical(x)
-        metrics, feasible, reason = self.backend.evaluate(self.spec, X)
-        out["F"], out["G"] = objectives_and_constraints(metrics, reason, self.objective_names,
-                                                        self._limits)
-        self.batches.append((X, metrics, feasible, reason))
+        result = self.backend.evaluate(self.spec, X)
+        out["F"], out["G"] = self.objectives_and_constraints(result.metrics, result.valid)
+        self.batches.append((X, result))
+
+    def objectives_and_constraints(self, metrics, valid):
+        """F and G of evaluated designs (see :func:`objectives_and_constraints`)."""
+        return objectives_and_constraints(metrics, valid, self.objective_names, self._limits, self.maximize)
 
     def drain(self):
-        """Every batch evaluated since the last call: list of (X, metrics, feasible, reason)."""
+        """Every batch evaluated since the last call: list of (X, :class:`~moo.evaluation.Evaluated`)."""
         batches, self.batches = self.batches, []
         return batches
 
 
-def objectives_and_constraints(metrics, reason, objective_names, limits):
-    """F (n, n_obj) and G (n, n_constr) from evaluated metrics, finite everywhere."""
-    n = len(reason)
-    F = np.column_stack([metrics[o] for o in objective_names]).astype(float)
+def objectives_and_constraints(metrics, valid, objective_names, limits, maximize=()):
+    """F (n, n_obj) and G (n, n_constr) from evaluated metrics, finite everywhere.
+
+    Parameters
+    ----------
+    metrics : dict of arrays
+    valid : (n,) bool
+        Physically valid designs (:class:`moo.evaluation.Evaluated`); the others get the
+        penalties.
+    objective_names : list of str
+    limits : list of (metric, limit, sign)
+        sign +1 for a maximum, −1 for a minimum.
+    maximize : collection of str
+        Objectives that are maximised (F = −value).
+    """
+    n = len(valid)
+    F = objective_matrix(metrics, objective_names, maximize)
     G = np.empty((n, len(limits)))
     for j, (metric, limit, sign) in enumerate(limits):
         # (value − limit)/|limit|: value/limit − 1 for positive limits, right-signed for any.
-        G[:, j] = sign * (metrics[metric] - limit) / abs(limit)
-    # Physically rejected designs (not mere constraint violations) get the penalties.
-    physical = np.array([_physical_reason(r) for r in reason], dtype=bool)
-    physical |= ~np.all(np.isfinite(F), axis=1)
-    F[physical] = PENALTY_OBJECTIVE
-    G[physical] = PENALTY_VIOLATION
+        G[:, j] = sign * (np.asarray(metrics[metric], dtype=float) - limit) / abs(limit)
+    rejected = ~np.asarray(valid, dtype=bool) | ~np.all(np.isfinite(F), axis=1)
+    F[rejected] = PENALTY_OBJECTIVE
+    G[rejected] = PENALTY_VIOLATION
     G[~np.isfinite(G)] = PENALTY_VIOLATION
     return F, G
-
-
-def _physical_reason(reason):
-    return any(part.startswith(("unstable", "singular", "non-finite"))
-               or "not a physical value" in part
-               for part in reason.split("; ") if part)
 
 
 def load_problem(path, backend=None, **operating):

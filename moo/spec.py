@@ -132,7 +132,36 @@ def vehicle_from_dict(data, file="<vehicle>"):
     root.string("description", "")
     gravity = root.number("gravity", 9.81, positive=True, unit="m/s²")
     delays = root.boolean("delays", True)
+    bodies = _bodies(root)
+    names = [b.name for b in bodies]
+    st_root = root.table("stages", required=True)
+    stages = [_stage(st_root.table(sname), sname) for sname in list(st_root.data)]
+    stage_names = [s.name for s in stages]
+    elements = [_element(t, names, stage_names) for t in root.tables("elements", required=True)]
+    contacts = []
+    for t in root.tables("contacts", required=True):
+        contacts.append(Contact(t.string("name", required=True), _attachment(t.table("at", required=True), names),
+                                t.number("stiffness", required=True, positive=True, unit="N/m"),
+                                t.string("rail", "both", choices=("both",))))
+        t.done()
+    points = {}
+    pt = root.table("points", required=True)
+    for pname in list(pt.data):
+        points[pname] = _attachment(pt.table(pname), names)
+    pt.done()
+    if not points:
+        raise root.error("points", "at least one evaluation point is needed")
+    root.done()
+    for label, items in (("elements", elements), ("contacts", contacts)):
+        ns = [i.name for i in items]
+        if len(set(ns)) != len(ns):
+            raise root.error(label, f"names must be unique, got {ns}")
+    return Vehicle(name, tuple(bodies), tuple(stages), tuple(elements), tuple(contacts), points,
+                   gravity, delays)
 
+
+def _bodies(root):
+    """``[[bodies]]``: rigid bodies with unique names, at most one eccentric."""
     bodies = []
     for t in root.tables("bodies", required=True):
         dofs = t.raw("dofs", ["z"])
@@ -151,67 +180,45 @@ def vehicle_from_dict(data, file="<vehicle>"):
         raise root.error("bodies", f"body names must be unique, got {names}")
     if sum(b.eccentric for b in bodies) > 1:
         raise root.error("bodies", "at most one body may be 'eccentric = true'")
+    return bodies
 
-    stages = []
-    st_root = root.table("stages", required=True)
-    for sname in list(st_root.data):
-        t = st_root.table(sname)
-        coil_t = t.table("coil")
-        coil = None
-        if coil_t is not None:
-            coil = Coil(wire_diameter=coil_t.number("d", required=True, positive=True, unit="m"),
-                        coil_diameter=coil_t.number("D", 0.2, positive=True, unit="m"),
-                        active_coils=coil_t.number("n_active", 10.0, positive=True),
-                        shear_modulus=coil_t.number("G", 80e9, positive=True, unit="Pa"))
-            coil_t.done()
-            if coil.wire_diameter >= coil.coil_diameter:
-                raise coil_t.error("d", f"wire diameter {coil.wire_diameter:g} m is not smaller than "
-                                        f"the coil diameter {coil.coil_diameter:g} m")
-        stiffness = t.number("stiffness", None, positive=True, unit="N/m")
-        if (coil is None) == (stiffness is None):
-            raise t.error("", "give exactly one of 'coil = {...}' or 'stiffness = k' (N/m per spring)")
-        springs = t.number("springs", 1, positive=True)
-        if springs != int(springs):
-            raise t.error("springs", f"expected a whole number of springs, got {springs!r}")
-        stages.append(Stage(sname, int(springs), t.number("damping", required=True, positive=True, unit="N·s/m"),
-                            coil, stiffness))
-        t.done()
-    stage_names = [s.name for s in stages]
 
-    elements = []
-    for t in root.tables("elements", required=True):
-        st = t.string("stage", required=True)
-        if st not in stage_names:
-            raise t.error("stage", f"unknown stage {st!r}; the vehicle has {', '.join(stage_names)}")
-        e = Element(t.string("name", required=True), st, _attachment(t.table("upper", required=True), names),
-                    _attachment(t.table("lower", required=True), names))
-        t.done()
-        if e.upper.body == e.lower.body:
-            raise t.error("lower", f"an element must join two different bodies, got {e.upper.body!r} twice")
-        elements.append(e)
+def _stage(t, sname):
+    """``[stages.NAME]``: springs per element (coil or stiffness) and the damping."""
+    coil_t = t.table("coil")
+    coil = None
+    if coil_t is not None:
+        coil = Coil(wire_diameter=coil_t.number("d", required=True, positive=True, unit="m"),
+                    coil_diameter=coil_t.number("D", 0.2, positive=True, unit="m"),
+                    active_coils=coil_t.number("n_active", 10.0, positive=True),
+                    shear_modulus=coil_t.number("G", 80e9, positive=True, unit="Pa"))
+        coil_t.done()
+        if coil.wire_diameter >= coil.coil_diameter:
+            raise coil_t.error("d", f"wire diameter {coil.wire_diameter:g} m is not smaller than "
+                                    f"the coil diameter {coil.coil_diameter:g} m")
+    stiffness = t.number("stiffness", None, positive=True, unit="N/m")
+    if (coil is None) == (stiffness is None):
+        raise t.error("", "give exactly one of 'coil = {...}' or 'stiffness = k' (N/m per spring)")
+    springs = t.number("springs", 1, positive=True)
+    if springs != int(springs):
+        raise t.error("springs", f"expected a whole number of springs, got {springs!r}")
+    stage = Stage(sname, int(springs), t.number("damping", required=True, positive=True, unit="N·s/m"),
+                  coil, stiffness)
+    t.done()
+    return stage
 
-    contacts = []
-    for t in root.tables("contacts", required=True):
-        c = Contact(t.string("name", required=True), _attachment(t.table("at", required=True), names),
-                    t.number("stiffness", required=True, positive=True, unit="N/m"),
-                    t.string("rail", "both", choices=("both",)))
-        t.done()
-        contacts.append(c)
 
-    points = {}
-    pt = root.table("points", required=True)
-    for pname in list(pt.data):
-        points[pname] = _attachment(pt.table(pname), names)
-    pt.done()
-    if not points:
-        raise root.error("points", "at least one evaluation point is needed")
-    root.done()
-    for label, items in (("elements", elements), ("contacts", contacts)):
-        ns = [i.name for i in items]
-        if len(set(ns)) != len(ns):
-            raise root.error(label, f"names must be unique, got {ns}")
-    return Vehicle(name, tuple(bodies), tuple(stages), tuple(elements), tuple(contacts), points,
-                   gravity, delays)
+def _element(t, names, stage_names):
+    """``[[elements]]``: a spring–damper pair of a stage between two bodies."""
+    st = t.string("stage", required=True)
+    if st not in stage_names:
+        raise t.error("stage", f"unknown stage {st!r}; the vehicle has {', '.join(stage_names)}")
+    e = Element(t.string("name", required=True), st, _attachment(t.table("upper", required=True), names),
+                _attachment(t.table("lower", required=True), names))
+    t.done()
+    if e.upper.body == e.lower.body:
+        raise t.error("lower", f"an element must join two different bodies, got {e.upper.body!r} twice")
+    return e
 
 
 def load_vehicle(path):
@@ -234,13 +241,6 @@ class Variable:
 
 
 @dataclass(frozen=True)
-class Constraint:
-    metric: str
-    max: float | None = None
-    min: float | None = None
-
-
-@dataclass(frozen=True)
 class Operating:
     """Operating condition: speed (m/s), eccentricity (m), track spectrum settings."""
 
@@ -252,6 +252,15 @@ class Operating:
 
     def spectrum(self):
         return track_spectrum(self.track_model, self.track_class, self.track_preset)
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """A limit on a metric: ``max`` and/or ``min``, in the metric's SI unit."""
+
+    metric: str
+    max: float | None = None
+    min: float | None = None
 
 
 ALGORITHMS = ("nsga2", "ga", "nsga3", "slsqp")
@@ -342,6 +351,9 @@ class ProblemSpec:
     description: str = ""
     algorithm: AlgorithmSettings = AlgorithmSettings()
     raw: dict = field(default_factory=dict, repr=False, compare=False)
+    maximize: tuple[str, ...] = ()  # the objectives (listed last) that are maximised
+    hypervolume_ideal: dict = field(default_factory=dict)      # metric → SI value
+    hypervolume_reference: dict = field(default_factory=dict)  # metric → SI value
 
     @property
     def var_names(self):
@@ -400,6 +412,23 @@ def problem_from_dict(data, file="<problem>", base_dir=None, confine_to=None):
     root = _Table(data, file)
     name = root.string("name", Path(str(file)).stem)
     description = root.string("description", "")
+    vehicle, vehicle_file = _problem_vehicle(root, file, base_dir, confine_to)
+    op = _operating(root.table("operating", required=True), vehicle, file)
+    an = _analysis(root.table("analysis"))
+    variables = _variables(root, vehicle)
+    known = metric_names(vehicle)
+    objectives, maximize, hv_ideal, hv_reference = _objectives(root.table("objectives", required=True), known)
+    constraints = [_constraint(t, known) for t in root.tables("constraints")]
+    baseline = _baseline(root.table("baseline"), variables, vehicle)
+    algorithm = _algorithm(root.table("algorithm"), len(objectives))
+    root.done()
+    return ProblemSpec(name, str(file), vehicle, vehicle_file, op, an, tuple(variables), tuple(objectives),
+                       tuple(constraints), baseline, description, algorithm, data, maximize, hv_ideal,
+                       hv_reference)
+
+
+def _problem_vehicle(root, file, base_dir, confine_to):
+    """The problem's vehicle: a file path (relative to the problem) or an inline table."""
     vraw = root.raw("vehicle", required=True)
     if isinstance(vraw, str):
         vfile = base_dir / vraw
@@ -409,14 +438,14 @@ def problem_from_dict(data, file="<problem>", base_dir=None, confine_to=None):
                                         f"inline table")
         if not vfile.exists():
             raise root.error("vehicle", f"vehicle file {str(vfile)!r} not found")
-        vehicle = load_vehicle(vfile)
-        vehicle_file = str(vfile)
-    elif isinstance(vraw, dict):
-        vehicle, vehicle_file = vehicle_from_dict(vraw, f"{file} [vehicle]"), str(file)
-    else:
-        raise root.error("vehicle", f"expected a vehicle file path or an inline table, got {vraw!r}")
+        return load_vehicle(vfile), str(vfile)
+    if isinstance(vraw, dict):
+        return vehicle_from_dict(vraw, f"{file} [vehicle]"), str(file)
+    raise root.error("vehicle", f"expected a vehicle file path or an inline table, got {vraw!r}")
 
-    op_t = root.table("operating", required=True)
+
+def _operating(op_t, vehicle, file):
+    """``[operating]``: speed, eccentricity and track, checked against the vehicle."""
     tr = op_t.table("track", required=True)
     model = tr.string("model", "two-corner", choices=("two-corner", "fra"))
     tclass = tr.raw("class")
@@ -430,109 +459,156 @@ def problem_from_dict(data, file="<problem>", base_dir=None, confine_to=None):
                    op_t.number("eccentricity", 0.0, unit="m"), model, tclass, preset)
     op_t.done()
     _check_operating(op, vehicle, file, "operating")
+    return op
 
-    an_t = root.table("analysis")
+
+def _analysis(an_t):
+    """``[analysis]``: band, grid resolution, stress factor, K–S ρ, weighting."""
     an = Settings()
-    if an_t is not None:
-        band = an_t.raw("band", list(an.band))
-        if (not isinstance(band, list) or len(band) != 2
-                or not all(isinstance(b, (int, float)) and not isinstance(b, bool) and math.isfinite(b)
-                           for b in band)
-                or not 0 < band[0] < band[1]):
-            raise an_t.error("band", f"expected [f_min, f_max] in Hz with 0 < f_min < f_max, got {band!r}")
-        resolution = an_t.number("resolution", an.resolution, positive=True)
-        if not 0.25 <= resolution <= 16:
-            raise an_t.error("resolution", f"expected a grid refinement factor in [0.25, 16], got {resolution!r}")
-        an = Settings(tuple(float(b) for b in band), resolution,
-                      an_t.string("stress_factor", an.stress_factor, choices=tuple(STRESS_FACTORS)),
-                      an_t.number("ks_rho", an.ks_rho, positive=True, unit="s²/m"),
-                      an_t.string("weighting", an.weighting, choices=tuple(WEIGHTINGS)))
-        an_t.done()
+    if an_t is None:
+        return an
+    band = an_t.raw("band", list(an.band))
+    if (not isinstance(band, list) or len(band) != 2
+            or not all(isinstance(b, (int, float)) and not isinstance(b, bool) and math.isfinite(b)
+                       for b in band)
+            or not 0 < band[0] < band[1]):
+        raise an_t.error("band", f"expected [f_min, f_max] in Hz with 0 < f_min < f_max, got {band!r}")
+    resolution = an_t.number("resolution", an.resolution, positive=True)
+    if not 0.25 <= resolution <= 16:
+        raise an_t.error("resolution", f"expected a grid refinement factor in [0.25, 16], got {resolution!r}")
+    an = Settings(tuple(float(b) for b in band), resolution,
+                  an_t.string("stress_factor", an.stress_factor, choices=tuple(STRESS_FACTORS)),
+                  an_t.number("ks_rho", an.ks_rho, positive=True, unit="s²/m"),
+                  an_t.string("weighting", an.weighting, choices=tuple(WEIGHTINGS)))
+    an_t.done()
+    return an
 
-    stage_names = [s.name for s in vehicle.stages]
-    variables = []
+
+def _variables(root, vehicle):
+    """``[design]``: variables with a stage path, bounds and unit; paths distinct."""
     des = root.table("design", required=True)
-    for vname in list(des.data):
-        t = des.table(vname)
-        path = t.string("path", required=True)
-        stage, _, param = path.partition(".")
-        if stage not in stage_names or param not in STAGE_PARAMETERS:
-            raise t.error("path", f"unknown path {path!r}; expected '<stage>.<parameter>' with stage in "
-                                  f"{stage_names} and parameter in {list(STAGE_PARAMETERS)}")
-        st = vehicle.stage(stage)
-        if param.startswith("coil.") and st.coil is None:
-            raise t.error("path", f"stage {stage!r} has no coil (its springs are given by stiffness)")
-        if param == "stiffness" and st.coil is not None:
-            raise t.error("path", f"stage {stage!r} is a coil stage; vary 'coil.d' instead of 'stiffness'")
-        bounds = t.raw("bounds", required=True)
-        if (not isinstance(bounds, list) or len(bounds) != 2
-                or not all(isinstance(b, (int, float)) and not isinstance(b, bool) and math.isfinite(b)
-                           for b in bounds)):
-            raise t.error("bounds", f"expected [lower, upper], got {bounds!r}")
-        unit = t.string("unit", "")
-        u = f" {unit}" if unit else ""
-        lo, hi = float(bounds[0]), float(bounds[1])
-        if lo <= 0:
-            raise t.error("bounds", f"lower bound {lo:g}{u} must be > 0 (a physical parameter)")
-        if lo >= hi:
-            raise t.error("bounds", f"lower bound {lo:g}{u} {'exceeds' if lo > hi else 'equals'} "
-                                    f"upper {hi:g}{u}")
-        if param == "coil.d" and hi >= st.coil.coil_diameter:
-            raise t.error("bounds", f"wire diameter {hi:g} m is not smaller than the coil diameter "
-                                    f"{st.coil.coil_diameter:g} m")
-        variables.append(Variable(vname, path, lo, hi, unit, t.boolean("log", param == "damping")))
-        t.done()
+    variables = [_variable(des.table(vname), vname, vehicle) for vname in list(des.data)]
     if not variables:
         raise root.error("design", "at least one design variable is needed")
     paths = [v.path for v in variables]
     if len(set(paths)) != len(paths):
         raise root.error("design", f"two variables set the same path: {paths}")
+    return variables
 
-    known = metric_names(vehicle)
-    obj_t = root.table("objectives", required=True)
-    objectives = obj_t.raw("minimize", required=True)
-    if not isinstance(objectives, list) or not objectives or not all(isinstance(o, str) for o in objectives):
-        raise obj_t.error("minimize", f"expected a non-empty list of metric names, got {objectives!r}")
-    for o in objectives:
-        if o not in known:
-            raise obj_t.error("minimize", _unknown_metric(o, known))
-    obj_t.done()
 
-    constraints = []
-    for t in root.tables("constraints"):
-        m = t.string("metric", required=True)
-        if m not in known:
-            raise t.error("metric", _unknown_metric(m, known))
-        c = Constraint(m, t.number("max"), t.number("min"))
-        if c.max is None and c.min is None:
-            raise t.error("max", "give 'max' and/or 'min' (SI units of the metric)")
-        if c.max is not None and c.min is not None and c.min >= c.max:
-            raise t.error("min", f"min {c.min:g} is not below max {c.max:g}")
-        if any(v == 0 for v in (c.max, c.min) if v is not None):
-            raise t.error("max", "a limit of 0 cannot be normalised (g = value/limit − 1); use a small positive limit")
-        t.done()
-        constraints.append(c)
+def _variable(t, vname, vehicle):
+    stage_names = [s.name for s in vehicle.stages]
+    path = t.string("path", required=True)
+    stage, _, param = path.partition(".")
+    if stage not in stage_names or param not in STAGE_PARAMETERS:
+        raise t.error("path", f"unknown path {path!r}; expected '<stage>.<parameter>' with stage in "
+                              f"{stage_names} and parameter in {list(STAGE_PARAMETERS)}")
+    st = vehicle.stage(stage)
+    if param.startswith("coil.") and st.coil is None:
+        raise t.error("path", f"stage {stage!r} has no coil (its springs are given by stiffness)")
+    if param == "stiffness" and st.coil is not None:
+        raise t.error("path", f"stage {stage!r} is a coil stage; vary 'coil.d' instead of 'stiffness'")
+    bounds = t.raw("bounds", required=True)
+    if (not isinstance(bounds, list) or len(bounds) != 2
+            or not all(isinstance(b, (int, float)) and not isinstance(b, bool) and math.isfinite(b)
+                       for b in bounds)):
+        raise t.error("bounds", f"expected [lower, upper], got {bounds!r}")
+    unit = t.string("unit", "")
+    u = f" {unit}" if unit else ""
+    lo, hi = float(bounds[0]), float(bounds[1])
+    if lo <= 0:
+        raise t.error("bounds", f"lower bound {lo:g}{u} must be > 0 (a physical parameter)")
+    if lo >= hi:
+        raise t.error("bounds", f"lower bound {lo:g}{u} {'exceeds' if lo > hi else 'equals'} "
+                                f"upper {hi:g}{u}")
+    if param == "coil.d" and hi >= st.coil.coil_diameter:
+        raise t.error("bounds", f"wire diameter {hi:g} m is not smaller than the coil diameter "
+                                f"{st.coil.coil_diameter:g} m")
+    variable = Variable(vname, path, lo, hi, unit, t.boolean("log", param == "damping"))
+    t.done()
+    return variable
 
+
+def _constraint(t, known):
+    """One ``[[constraints]]`` table: a metric with ``max`` and/or ``min`` (SI)."""
+    m = t.string("metric", required=True)
+    if m not in known:
+        raise t.error("metric", _unknown_metric(m, known))
+    c = Constraint(m, t.number("max"), t.number("min"))
+    if c.max is None and c.min is None:
+        raise t.error("max", "give 'max' and/or 'min' (SI units of the metric)")
+    if c.max is not None and c.min is not None and c.min >= c.max:
+        raise t.error("min", f"min {c.min:g} is not below max {c.max:g}")
+    if any(v == 0 for v in (c.max, c.min) if v is not None):
+        raise t.error("max", "a limit of 0 cannot be normalised (g = value/limit − 1); use a small positive limit")
+    t.done()
+    return c
+
+
+def _baseline(bt, variables, vehicle):
+    """``[baseline]``: the engineer's starting design, physical values of known variables."""
     baseline = {}
-    bt = root.table("baseline")
-    if bt is not None:
-        for vname in list(bt.data):
-            if vname not in [v.name for v in variables]:
-                raise bt.error(vname, f"unknown design variable; expected one of {[v.name for v in variables]}")
-            baseline[vname] = bt.number(vname, required=True)
-            var = next(v for v in variables if v.name == vname)
-            if baseline[vname] <= 0:
-                raise bt.error(vname, f"{baseline[vname]:g} {var.unit} is not a physical value (must be > 0)")
-            D = wire_diameter_limit(vehicle, var.path)
-            if D is not None:
-                if baseline[vname] >= D:
-                    raise bt.error(vname, f"wire diameter {baseline[vname]:g} m is not smaller than the coil "
-                                          f"diameter {D:g} m")
-        bt.done()
-    algorithm = _algorithm(root.table("algorithm"), len(objectives))
-    root.done()
-    return ProblemSpec(name, str(file), vehicle, vehicle_file, op, an, tuple(variables), tuple(objectives),
-                       tuple(constraints), baseline, description, algorithm, data)
+    if bt is None:
+        return baseline
+    names = [v.name for v in variables]
+    for vname in list(bt.data):
+        if vname not in names:
+            raise bt.error(vname, f"unknown design variable; expected one of {names}")
+        baseline[vname] = bt.number(vname, required=True)
+        var = variables[names.index(vname)]
+        if baseline[vname] <= 0:
+            raise bt.error(vname, f"{baseline[vname]:g} {var.unit} is not a physical value (must be > 0)")
+        D = wire_diameter_limit(vehicle, var.path)
+        if D is not None and baseline[vname] >= D:
+            raise bt.error(vname, f"wire diameter {baseline[vname]:g} m is not smaller than the coil "
+                                  f"diameter {D:g} m")
+    bt.done()
+    return baseline
+
+
+def _objectives(t, known):
+    """``[objectives]``: ``minimize`` and ``maximize`` lists of metrics (maximised ones
+    listed last), and the hypervolume's ``ideal`` and ``reference`` points by metric (SI;
+    a maximised objective needs its ideal, its best conceivable value)."""
+    lists = {}
+    for k in ("minimize", "maximize"):
+        v = t.raw(k, [])
+        if not isinstance(v, list) or not all(isinstance(o, str) for o in v):
+            raise t.error(k, f"expected a non-empty list of metric names, got {v!r}")
+        for o in v:
+            if o not in known:
+                raise t.error(k, _unknown_metric(o, known))
+        lists[k] = v
+    objectives = lists["minimize"] + lists["maximize"]
+    if not objectives:
+        raise t.error("minimize", "missing value: expected a non-empty list of metric names "
+                                  "(in 'minimize' or 'maximize')")
+    if len(set(objectives)) != len(objectives):
+        raise t.error("maximize", f"a metric is listed twice: {objectives}")
+    points = {}
+    for k in ("ideal", "reference"):
+        pt = t.table(k)
+        points[k] = {}
+        if pt is None:
+            continue
+        for o in list(pt.data):
+            if o not in objectives:
+                raise pt.error(o, f"not an objective; expected one of {objectives}")
+            points[k][o] = pt.number(o, required=True)
+        pt.done()
+    for o in lists["maximize"]:
+        if o not in points["ideal"]:
+            raise t.error("ideal", f"maximised objective {o!r} needs its ideal (best conceivable) value "
+                                   f"in [objectives.ideal] to scale the hypervolume")
+    if points["reference"] and set(points["reference"]) != set(objectives):
+        raise t.error("reference", f"give the reference point of every objective {objectives}, "
+                                   f"got {sorted(points['reference'])}")
+    for o, r in points["reference"].items():
+        ideal = points["ideal"].get(o, 0.0)
+        if (r <= ideal) if o in lists["minimize"] else (r >= ideal):
+            raise t.error(f"reference.{o}", f"{r:g} does not lie on the worse side of the ideal {ideal:g}")
+    t.done()
+    return tuple(objectives), tuple(lists["maximize"]), points["ideal"], points["reference"]
 
 
 def problem_document(spec, algorithm=None):

@@ -1,25 +1,29 @@
 """Parametric sweeps of the optimum over operating conditions, and deviation studies.
 
-A sweep re-optimizes the problem at every combination of speed, eccentricity and track
-class; each condition is an independent run in the run store, and the sweep's own
-folder holds its manifest and ``sweep.csv``. A deviation study scales each design
-variable (and each operating parameter) of a chosen design by σ, others held, and
-tabulates every metric (seed 003, Tables 3–4).
+A sweep is planned (:func:`plan_sweep`: every condition validated, the sweep's folder
+created) and then run or resumed (:func:`run_sweep`); each :class:`Condition` is an
+independent run in the run store, and the sweep's own folder holds its manifest and
+``sweep.csv``. A deviation study scales each design variable (and each operating
+parameter) of a chosen design by σ, others held, and tabulates every metric (seed 003,
+Tables 3–4).
 """
 
 from __future__ import annotations
 
+import datetime as _dt
 import itertools
 import os
 import re
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
 
+from .decision import check_rule, choose, margins
 from .dynamics.metrics import metric_names
 from .evaluation import as_spec, evaluate
-from .optimize import knee_point
-from .runs import RunError, RunStore, enqueue, resume_run, start_run
+from .runs import RunError, RunStatus, RunStore, enqueue, resume_run, start_run
+from .runs.store import progress_record
 
 
 MAX_VALUES = 1000  # values of one swept parameter
@@ -48,87 +52,112 @@ def _tag(value):
     return f"{value:g}".replace("-", "m").replace(".", "p")
 
 
-def condition_id(sweep_id, speed, eccentricity, track_class):
-    cls = "" if track_class is None else f"-c{track_class}"
-    return f"{sweep_id}.v{_tag(speed)}-e{_tag(eccentricity)}{cls}"
+@dataclass(frozen=True)
+class Condition:
+    """One operating condition of a sweep: speed (m/s), eccentricity (m), track class."""
+
+    speed: float
+    eccentricity: float
+    track_class: int | None = None
+
+    def run_id(self, sweep_id):
+        """The id of the condition's run: ``<sweep>.v20-e2-c4``."""
+        cls = "" if self.track_class is None else f"-c{self.track_class}"
+        return f"{sweep_id}.v{_tag(self.speed)}-e{_tag(self.eccentricity)}{cls}"
+
+    def operating(self):
+        return {"speed": self.speed, "eccentricity": self.eccentricity, "track_class": self.track_class}
 
 
-# ------------------------------------------------------------------ choosing a design
+@dataclass(frozen=True)
+class ConditionTask:
+    """What a process needs to run (or resume, or keep) one condition of a sweep."""
 
-def check_rule(rule):
-    """A chosen-design rule: ``knee`` or ``best:<metric>``; ValueError otherwise."""
-    if rule != "knee" and not re.fullmatch(r"best:.+", str(rule)):
-        raise ValueError(f"--design {rule!r}: expected 'knee' or 'best:<metric>'")
-    return rule
-
-
-def choose(front, objectives, rule="knee"):
-    """Row index of the chosen design of a front: ``knee`` (default) or ``best:<metric>``.
-
-    With one objective the rule is always the minimum of it."""
-    if front is None or not len(front):
-        return None
-    if len(objectives) == 1:
-        return int(front[objectives[0]].to_numpy(float).argmin())
-    if rule == "knee":
-        return knee_point(front[list(objectives)].to_numpy(float))
-    m = re.fullmatch(r"best:(.+)", rule)
-    if m and m.group(1) in front.columns:
-        return int(front[m.group(1)].to_numpy(float).argmin())
-    raise ValueError(f"design rule {rule!r}: expected 'knee' or 'best:<metric>' with a metric of the front")
+    problem_file: str
+    condition: Condition
+    run_id: str
+    root: str
+    overrides: dict = field(default_factory=dict)
+    workers: int | None = None  # processes evaluating each population
+    dask: str | None = None
 
 
-def margins(spec, row):
-    """Constraint margins of a design: limit − value (SI) and as a fraction of the limit."""
-    out = {}
-    for c in spec.constraints:
-        v = float(row[c.metric])
-        if c.max is not None:
-            out[f"margin:{c.metric}<= [SI]"] = c.max - v
-            out[f"margin:{c.metric}<= [-]"] = 1.0 - v / c.max
-        if c.min is not None:
-            out[f"margin:{c.metric}>= [SI]"] = v - c.min
-            out[f"margin:{c.metric}>= [-]"] = v / c.min - 1.0
-    return out
+# ------------------------------------------------------------------ planning a sweep
+
+def plan_sweep(problem, speeds, eccentricities, track_classes, algorithm=None, rule="knee", name=None,
+               root=None, status=RunStatus.RUNNING, job=None):
+    """Validate a sweep and create its folder (every condition checked before anything runs).
+
+    ``problem`` is a problem file or a ProblemSpec; a spec is stored in the sweep's folder
+    as ``problem.toml`` (vehicle inlined) for its conditions to read. ``status="queued"``
+    with a ``job`` record makes it a job of the service's queue. Returns the Run."""
+    spec = as_spec(problem)
+    check_rule(rule)
+    if rule.startswith("best:") and rule[5:] not in metric_names(spec.vehicle):
+        raise ValueError(f"--design {rule!r}: unknown metric {rule[5:]!r}")
+    conditions = _conditions(spec, speeds, eccentricities, track_classes)
+    algorithm = {k: v for k, v in (algorithm or {}).items() if v is not None}
+    spec.algorithm.overridden(algorithm).validated()
+    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%d-%H%M%S")
+    base = name or f"sweep-{spec.name}-{stamp}"
+    longest = max(len(c.run_id(base + "-99")) for c in conditions)
+    if longest > 128:
+        raise ValueError(f"sweep id {base!r} is too long: condition run ids would reach {longest} "
+                         f"characters (at most 128)")
+    inline = not isinstance(problem, (str, os.PathLike))
+    return RunStore(root).create_study("sweep", base, {
+        "problem": spec.name, "problem_file": None if inline else str(problem), "status": status,
+        "var_names": spec.var_names,
+        "conditions": [[c.speed, c.eccentricity, c.track_class] for c in conditions],
+        "overrides": algorithm, "rule": rule, "algorithm": {**vars(spec.algorithm), **algorithm}, "job": job,
+        "progress": progress_record(conditions_done=0, conditions=len(conditions))},
+        spec if inline else None)
 
 
-# ------------------------------------------------------------------ sweeps
+def _conditions(spec, speeds, eccentricities, track_classes):
+    """Every combination of the values (the problem's own where none are given), each valid."""
+    op = spec.operating
+    if track_classes and op.track_preset is not None:
+        raise ValueError(f"--track-class: {spec.file} uses the track preset "
+                         f"{op.track_preset!r}, which has no classes to sweep")
+    classes = [int(c) for c in track_classes] if track_classes else [op.track_class]
+    conditions = [Condition(*c) for c in itertools.product(
+        [float(v) for v in (speeds or [op.speed])],
+        [float(e) for e in (eccentricities or [op.eccentricity])], classes)]
+    for c in conditions:  # every condition valid before anything runs
+        spec.with_operating(c.speed, c.eccentricity, c.track_class)
+    return conditions
 
-def _condition(args, should_stop=lambda: False):
-    """Run (or resume, or keep) one condition; executed in a worker process, or here."""
-    problem_file, op, overrides, run_id, root, workers, dask = args
+
+def submit_sweep(spec, speeds, eccentricities, track_classes, algorithm=None, rule="knee", name=None,
+                 workers=None, idempotency_key=None, request_hash=None, root=None):
+    """Queue a sweep for the service's workers. Returns ``(run, created)``."""
     store = RunStore(root)
-    try:
-        run = store.open(run_id)
-    except RunError:
-        run = None
-    if run is None:
-        start_run(problem_file, overrides, workers=workers, dask=dask, name=run_id, root=root, operating=op,
-                  should_stop=should_stop)
-    elif run.manifest()["status"] != "completed":
-        resume_run(run_id, workers=workers, dask=dask, root=root, should_stop=should_stop)
-    return run_id
+    return enqueue(store, lambda job: plan_sweep(spec, speeds, eccentricities, track_classes, algorithm, rule,
+                                                 name, root, status=RunStatus.QUEUED, job=job),
+                   workers, idempotency_key, request_hash)
 
 
-def sweep(problem, speeds, eccentricities, track_classes, algorithm=None, workers=1, dask=None,
-          rule="knee", name=None, root=None, on_progress=None, sweep_id=None, should_stop=lambda: False,
-          evaluation_workers=None, evaluation_dask=None):
-    """Re-optimize at every combination of operating conditions.
+# ------------------------------------------------------------------ running a sweep
+
+def sweep(problem, speeds, eccentricities, track_classes, algorithm=None, rule="knee", name=None, root=None,
+          **run_options):
+    """Plan a sweep (:func:`plan_sweep`) and run it (:func:`run_sweep` with ``run_options``)."""
+    planned = plan_sweep(problem, speeds, eccentricities, track_classes, algorithm, rule, name, root)
+    return run_sweep(planned.id, root=root, **run_options)
+
+
+def run_sweep(sweep_id, workers=1, dask=None, root=None, on_progress=None, should_stop=lambda: False,
+              evaluation_workers=None, evaluation_dask=None):
+    """Run (or resume) a planned sweep: every condition not yet completed, then ``sweep.csv``.
 
     Parameters
     ----------
-    problem : path
-        Problem TOML file.
-    speeds, eccentricities, track_classes : sequences
-        m/s, m, track classes (None keeps the problem's value).
-    algorithm : dict, optional
-        Overrides of the problem's ``[algorithm]``.
+    sweep_id : str
+        A sweep of the store (:func:`plan_sweep`); its finished conditions are kept.
     workers, dask : optional
         Conditions run in parallel: joblib processes, or a Dask scheduler.
-    rule : str
-        Chosen design of multi-objective fronts: ``knee`` or ``best:<metric>``.
-    sweep_id : str, optional
-        Resume this sweep (its finished conditions are kept).
+    on_progress : callable(done, total), optional
     should_stop : callable, optional
         True cancels the sweep (status ``cancelled``): at the next generation boundary when
         the conditions run one after another, else as the conditions in flight end.
@@ -141,87 +170,45 @@ def sweep(problem, speeds, eccentricities, track_classes, algorithm=None, worker
         The sweep's folder; its ``sweep.csv`` has one row per condition.
     """
     store = RunStore(root)
-    if sweep_id is None:
-        sweep_id = plan_sweep(problem, speeds, eccentricities, track_classes, algorithm, rule, name, root).id
     sweep_run = store.open(sweep_id)
     m = sweep_run.manifest()
     if m.get("kind") != "sweep":
         raise RunError(f"{sweep_id!r} is not a sweep")
     problem = m["problem_file"] or str(sweep_run.folder / "problem.toml")  # None: stored inline
-    conditions = [tuple(c) for c in m["conditions"]]
-    algorithm, rule = m["overrides"], m["rule"]
-    sid = sweep_run.id
-    tasks = [(str(problem), {"speed": v, "eccentricity": e, "track_class": c}, algorithm,
-              condition_id(sid, v, e, c), str(store.root), evaluation_workers, evaluation_dask)
-             for v, e, c in conditions]
+    conditions = [Condition(*c) for c in m["conditions"]]
+    tasks = [ConditionTask(str(problem), c, c.run_id(sweep_run.id), str(store.root), m["overrides"],
+                           evaluation_workers, evaluation_dask) for c in conditions]
     serial = dask is None and (workers or 1) <= 1
-    run_condition = (lambda t: _condition(t, should_stop)) if serial else _condition
-    sweep_run.update(status="running")
+    run_one = (lambda t: run_condition(t, should_stop)) if serial else run_condition
+    sweep_run.update(status=RunStatus.RUNNING)
     done = 0
     with sweep_run.marking_failures():
-        for _ in _map(run_condition, tasks, workers, dask):
+        for _ in _map(run_one, tasks, workers, dask):
             if should_stop():  # the condition just returned may have been stopped part-way
-                sweep_run.update(status="cancelled")
+                sweep_run.update(status=RunStatus.CANCELLED)
                 return sweep_run
             done += 1
             sweep_run.update(progress={**sweep_run.manifest()["progress"], "conditions_done": done})
             if on_progress:
                 on_progress(done, len(tasks))
-        table = sweep_table(store, sid, problem, conditions, rule)
+        table = sweep_table(store, sweep_run.id, conditions, m["rule"])
         sweep_run.write_table("sweep.csv", table)
-    sweep_run.update(status="completed", feasible_conditions=int(table["feasible"].sum()))
+    sweep_run.update(status=RunStatus.COMPLETED, feasible_conditions=int(table["feasible"].sum()))
     return sweep_run
 
 
-def plan_sweep(problem, speeds, eccentricities, track_classes, algorithm=None, rule="knee", name=None,
-               root=None, status="running", job=None):
-    """Validate a sweep and create its folder (every condition checked before anything runs).
-
-    ``problem`` is a problem file or a ProblemSpec; a spec is stored in the sweep's folder
-    as ``problem.toml`` (vehicle inlined) for its conditions to read. ``status="queued"``
-    with a ``job`` record makes it a job of the service's queue. Returns the Run."""
-    store = RunStore(root)
-    spec = as_spec(problem)
-    check_rule(rule)
-    if rule.startswith("best:") and rule[5:] not in metric_names(spec.vehicle):
-        raise ValueError(f"--design {rule!r}: unknown metric {rule[5:]!r}")
-    if track_classes and spec.operating.track_preset is not None:
-        raise ValueError(f"--track-class: {spec.file} uses the track preset "
-                         f"{spec.operating.track_preset!r}, which has no classes to sweep")
-    classes = [int(c) for c in track_classes] if track_classes else [spec.operating.track_class]
-    conditions = list(itertools.product(
-        [float(v) for v in (speeds or [spec.operating.speed])],
-        [float(e) for e in (eccentricities or [spec.operating.eccentricity])], classes))
-    for v, e, c in conditions:  # every condition valid before anything runs
-        spec.with_operating(v, e, c)
-    algorithm = {k: v for k, v in (algorithm or {}).items() if v is not None}
-    spec.algorithm.overridden(algorithm).validated()
-    import datetime as _dt
-    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%d-%H%M%S")
-    base = name or f"sweep-{spec.name}-{stamp}"
-    longest = max(len(condition_id(base + "-99", *c)) for c in conditions)
-    if longest > 128:
-        raise ValueError(f"sweep id {base!r} is too long: condition run ids would reach {longest} "
-                         f"characters (at most 128)")
-    inline = not isinstance(problem, (str, os.PathLike))
-    sweep_run = store.create_study("sweep", base, {
-        "problem": spec.name, "problem_file": None if inline else str(problem), "status": status,
-        "var_names": spec.var_names,
-        "conditions": conditions, "overrides": algorithm, "rule": rule,
-        "algorithm": {**vars(spec.algorithm), **algorithm}, "job": job,
-        "progress": {"generation": 0, "evaluations": 0, "feasible": 0, "hypervolume": 0.0,
-                     "elapsed": 0.0, "conditions_done": 0, "conditions": len(conditions)}},
-        spec if inline else None)
-    return sweep_run
-
-
-def submit_sweep(spec, speeds, eccentricities, track_classes, algorithm=None, rule="knee", name=None,
-                 workers=None, idempotency_key=None, request_hash=None, root=None):
-    """Queue a sweep for the service's workers. Returns ``(run, created)``."""
-    store = RunStore(root)
-    return enqueue(store, lambda job: plan_sweep(spec, speeds, eccentricities, track_classes, algorithm, rule,
-                                                 name, root, status="queued", job=job),
-                   workers, idempotency_key, request_hash)
+def run_condition(task, should_stop=lambda: False):
+    """Run (or resume, or keep) one condition; executed in a worker process, or here."""
+    try:
+        run = RunStore(task.root).open(task.run_id)
+    except RunError:
+        run = None
+    if run is None:
+        start_run(task.problem_file, task.overrides, workers=task.workers, dask=task.dask, name=task.run_id,
+                  root=task.root, operating=task.condition.operating(), should_stop=should_stop)
+    elif run.status != RunStatus.COMPLETED:
+        resume_run(task.run_id, workers=task.workers, dask=task.dask, root=task.root, should_stop=should_stop)
+    return task.run_id
 
 
 def _map(fn, tasks, workers, dask):
@@ -247,34 +234,32 @@ def _map(fn, tasks, workers, dask):
         delayed(fn)(t) for t in tasks)
 
 
-def sweep_table(store, sweep_id, problem, conditions, rule="knee"):
+def sweep_table(store, sweep_id, conditions, rule="knee"):
     """One row per condition: the chosen (or least-infeasible) design, objectives, margins."""
-    rows = []
-    for v, e, c in conditions:
-        run = store.open(condition_id(sweep_id, v, e, c))
-        spec = run.spec()
-        front = run.front()
-        row = {"speed": v, "eccentricity": e, "track_class": c, "run": run.id}
-        k = choose(front, list(spec.objectives), rule)
-        if k is not None:
-            chosen = front.iloc[k]
-            row.update(feasible=True, chosen=rule if len(spec.objectives) > 1 else f"best:{spec.objectives[0]}",
-                       front_size=len(front))
-        else:
-            li = run.manifest().get("least_infeasible") or {}
-            chosen = pd.Series(li.get("design", {}))
-            row.update(feasible=False, chosen="least infeasible", front_size=0)
-        for name in spec.var_names:
-            row[name] = float(chosen.get(name, np.nan))
-        metrics = list(dict.fromkeys([*spec.objectives, *[c.metric for c in spec.constraints], "aw_max",
-                                      "tau_rms_total_max", "tau_peak_max", "tau_static_max"]))
-        for name in metrics:
-            row[name] = float(chosen.get(name, np.nan))
-        if len(chosen):
-            row.update(margins(spec, chosen))
-        row["reason"] = str(chosen.get("reason", ""))
-        rows.append(row)
-    return pd.DataFrame(rows)
+    return pd.DataFrame([_condition_row(store.open(c.run_id(sweep_id)), c, rule) for c in conditions])
+
+
+def _condition_row(run, c, rule):
+    spec = run.spec()
+    front = run.front()
+    row = {"speed": c.speed, "eccentricity": c.eccentricity, "track_class": c.track_class, "run": run.id}
+    k = choose(front, list(spec.objectives), rule, spec.maximize)
+    if k is not None:
+        chosen = front.iloc[k]
+        row.update(feasible=True, chosen=rule if len(spec.objectives) > 1 else f"best:{spec.objectives[0]}",
+                   front_size=len(front))
+    else:
+        li = run.manifest().get("least_infeasible") or {}
+        chosen = pd.Series(li.get("design", {}))
+        row.update(feasible=False, chosen="least infeasible", front_size=0)
+    metrics = list(dict.fromkeys([*spec.objectives, *[c.metric for c in spec.constraints], "aw_max",
+                                  "tau_rms_total_max", "tau_peak_max", "tau_static_max"]))
+    for name in [*spec.var_names, *metrics]:
+        row[name] = float(chosen.get(name, np.nan))
+    if len(chosen):
+        row.update(margins(spec, chosen))
+    row["reason"] = str(chosen.get("reason", ""))
+    return row
 
 
 # ------------------------------------------------------------------ deviation studies
@@ -301,49 +286,59 @@ def deviation(run_id, design="knee", sigmas=None, root=None, name=None):
     store = RunStore(root)
     run = store.open(run_id)
     spec = run.spec()
-    front = run.front()
-    if design == "baseline":
-        base = pd.Series(spec.default_design())
-    elif front is None or not len(front):
-        raise RunError(f"run {run_id!r} has no feasible front to take a design from "
-                       f"(use --design baseline)")
-    elif re.fullmatch(r"\d+", str(design)):
-        k = int(design)
-        if k >= len(front):
-            raise RunError(f"--design {design}: the front of {run_id!r} has {len(front)} rows (0..{len(front) - 1})")
-        base = front.iloc[k]
-    else:
-        base = front.iloc[choose(front, list(spec.objectives), design)]
+    base = _deviation_base(run, spec, design)
     sigmas = list(sigmas if sigmas is not None else np.round(np.arange(0.5, 1.5001, 0.1), 10))
     x0 = np.array([float(base[v]) for v in spec.var_names])
-    frames = []
+    table = pd.concat([*_variable_rows(spec, x0, sigmas), *_operating_rows(spec, x0, sigmas)],
+                      ignore_index=True)
+    study = store.create_study("deviation", name or f"{run_id}.deviation", {
+        "run": run_id, "problem": spec.name, "status": RunStatus.COMPLETED, "design_rule": str(design),
+        "design": {v: float(base[v]) for v in spec.var_names}, "sigmas": sigmas,
+        "algorithm": run.manifest()["algorithm"],
+        "progress": progress_record(evaluations=len(table), feasible=int(table["feasible"].sum()))})
+    study.write_table("deviation.csv", table)
+    return study
+
+
+def _deviation_base(run, spec, design):
+    """The design a deviation study scales: a front row, the rule's choice or the baseline."""
+    front = run.front()
+    if design == "baseline":
+        return pd.Series(spec.default_design())
+    if front is None or not len(front):
+        raise RunError(f"run {run.id!r} has no feasible front to take a design from (use --design baseline)")
+    if re.fullmatch(r"\d+", str(design)):
+        k = int(design)
+        if k >= len(front):
+            raise RunError(f"--design {design}: the front of {run.id!r} has {len(front)} rows (0..{len(front) - 1})")
+        return front.iloc[k]
+    return front.iloc[choose(front, list(spec.objectives), design, spec.maximize)]
+
+
+def _labelled(df, parameter, sigma, value):
+    df.insert(0, "value", value)
+    df.insert(0, "sigma", sigma)
+    df.insert(0, "parameter", parameter)
+    return df
+
+
+def _variable_rows(spec, x0, sigmas):
+    """Each design variable scaled by every σ, the others held."""
     for j, v in enumerate(spec.variables):
         X = np.repeat(x0[None, :], len(sigmas), axis=0)
         X[:, j] *= sigmas
-        df = evaluate(spec, X)
-        df.insert(0, "value", X[:, j])
-        df.insert(0, "sigma", sigmas)
-        df.insert(0, "parameter", v.name)
-        frames.append(df)
+        yield _labelled(evaluate(spec, X), v.name, sigmas, X[:, j])
+
+
+def _operating_rows(spec, x0, sigmas):
+    """Speed and eccentricity scaled by every σ; an operating point the file would refuse
+    (an eccentricity beyond the supports) is an infeasible row with the reason."""
     op = spec.operating
     for param, nominal in (("speed", op.speed), ("eccentricity", op.eccentricity)):
         for s in sigmas:
-            value = nominal * s
             try:
-                df = evaluate(spec, x0[None, :], **{param: value})
-            except ValueError as exc:  # e.g. an eccentricity beyond the supports
+                df = evaluate(spec, x0[None, :], **{param: nominal * s})
+            except ValueError as exc:
                 df = pd.DataFrame({n: [x0[i]] for i, n in enumerate(spec.var_names)})
                 df["feasible"], df["reason"] = False, str(exc).split(": ", 2)[-1]
-            df.insert(0, "value", value)
-            df.insert(0, "sigma", s)
-            df.insert(0, "parameter", param)
-            frames.append(df)
-    table = pd.concat(frames, ignore_index=True)
-    study = store.create_study("deviation", name or f"{run_id}.deviation", {
-        "run": run_id, "problem": spec.name, "status": "completed", "design_rule": str(design),
-        "design": {v: float(base[v]) for v in spec.var_names}, "sigmas": sigmas,
-        "algorithm": run.manifest()["algorithm"],
-        "progress": {"generation": 0, "evaluations": len(table), "feasible": int(table["feasible"].sum()),
-                     "hypervolume": 0.0, "elapsed": 0.0}})
-    study.write_table("deviation.csv", table)
-    return study
+            yield _labelled(df, param, s, nominal * s)

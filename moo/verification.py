@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from .design import assembled, design_vector
 from .dynamics.timedomain import track_inputs, vehicle_rms
-from .dynamics.vehicle import assemble, stage_values, static_state
+from .dynamics.vehicle import static_state
 from .evaluation import evaluate
 
 
@@ -46,11 +47,9 @@ def verify_design(spec, design, samples=4, seed=1, duration=100.0, dt=1e-4, sett
         and ``sigma_dP@`` every contact (N).
     """
     vehicle, op = spec.vehicle, spec.operating
-    x = np.array([[float(design[n]) for n in spec.var_names]])
+    x = design_vector(spec, design)[None, :]
     row = evaluate(spec, x).iloc[0]
-
-    values = stage_values(vehicle, {v.path: x[:, j] for j, v in enumerate(spec.variables)}, 1)
-    asm = assemble(vehicle, values, op.speed, op.eccentricity)
+    asm, _ = assembled(spec, x)
     _, contact_load = static_state(asm)
     r = track_inputs(op.spectrum(), op.speed, spec.analysis.band, duration, dt, asm.delays,
                      np.random.default_rng(seed), samples)

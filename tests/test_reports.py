@@ -7,7 +7,8 @@ from html.parser import HTMLParser
 import numpy as np
 import pytest
 
-from moo.reports import time_histories, write_report
+from moo.analysis import time_histories
+from moo.reports import write_report
 from moo.runs import RunStore, start_run
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

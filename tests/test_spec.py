@@ -147,7 +147,7 @@ def test_spec_error_is_a_value_error_with_file_and_key():
     (setp("operating", "track", "clas", value=4), "operating.track.clas", "class"),
     (setp("design", "c_p", "bound", value=[1.0, 2.0]), "design.c_p.bound", "bounds, log, path, unit"),
     (setp("analysis", "bandwidth", value=[0.5, 80.0]), "analysis.bandwidth", "band"),
-    (setp("objectives", "maximize", value=["aw_max"]), "objectives.maximize", "minimize"),
+    (setp("objectives", "minimise", value=["aw_max"]), "objectives.minimise", "maximize, minimize"),
     (setp("constraints", 0, "limit", value=1.0), "constraints[0].limit", "max"),
 ])
 def test_unknown_key_in_problem(write_problem, mutate, key, expected):

@@ -166,6 +166,32 @@ def _evaluate_chunk(vehicle, values, speed, eccentricity, spectrum, settings, gr
     m["aw_max"] = aw.max(axis=1)
     m["aw_ks"] = ks_aggregate(aw, settings.ks_rho, axis=1)
 
+    _stress_and_stage_metrics(m, vehicle, values, static_force, travel, settings)
+    with np.errstate(all="ignore"):
+        unloading = 3.0 * sigma_dP / contact_load
+    for j, c in enumerate(vehicle.contacts):
+        m[f"unloading@{c.name}"] = unloading[:, j]
+    m["unloading_max"] = unloading.max(axis=1)
+
+    growth = np.where(np.isfinite(lam.real), lam.real, np.inf).max(axis=1)
+    valid = ~singular & (growth < 0)
+    for i in np.flatnonzero(~valid):  # only the rejected designs get a reason string
+        if singular[i]:
+            reason[i] = "singular stiffness matrix (no static equilibrium)"
+        elif not np.isfinite(growth[i]):
+            reason[i] = "non-finite poles (singular or non-finite system matrices)"
+        else:
+            reason[i] = f"unstable: pole at {growth[i]:+.3g} rad/s"
+    finite = np.all([np.isfinite(a) for a in m.values()], axis=0)
+    for i in np.flatnonzero(valid & ~finite):
+        bad = next(k for k, a in m.items() if not np.isfinite(a[i]))
+        valid[i], reason[i] = False, f"non-finite metric {bad}"
+    return m, valid, reason
+
+
+def _stress_and_stage_metrics(m, vehicle, values, static_force, travel, settings):
+    """Coil shear stresses per spring, stage and vehicle, and the per-stage metrics
+    (travel, static deflection, rate, index), written into ``m``."""
     stage_of = [e.stage for e in vehicle.elements]
     coils = coil_stages(vehicle)
     tau = {kind: {} for kind in TAU_KINDS}
@@ -192,26 +218,6 @@ def _evaluate_chunk(vehicle, values, speed, eccentricity, spectrum, settings, gr
         m[f"spring_rate@{st.name}"] = np.array(values[st.name]["spring_rate"], dtype=float)
         if st.name in coils:
             m[f"spring_index@{st.name}"] = values[st.name]["D"] / values[st.name]["d"]
-    with np.errstate(all="ignore"):
-        unloading = 3.0 * sigma_dP / contact_load
-    for j, c in enumerate(vehicle.contacts):
-        m[f"unloading@{c.name}"] = unloading[:, j]
-    m["unloading_max"] = unloading.max(axis=1)
-
-    growth = np.where(np.isfinite(lam.real), lam.real, np.inf).max(axis=1)
-    valid = ~singular & (growth < 0)
-    for i in np.flatnonzero(~valid):  # only the rejected designs get a reason string
-        if singular[i]:
-            reason[i] = "singular stiffness matrix (no static equilibrium)"
-        elif not np.isfinite(growth[i]):
-            reason[i] = "non-finite poles (singular or non-finite system matrices)"
-        else:
-            reason[i] = f"unstable: pole at {growth[i]:+.3g} rad/s"
-    finite = np.all([np.isfinite(a) for a in m.values()], axis=0)
-    for i in np.flatnonzero(valid & ~finite):
-        bad = next(k for k, a in m.items() if not np.isfinite(a[i]))
-        valid[i], reason[i] = False, f"non-finite metric {bad}"
-    return m, valid, reason
 
 
 def _body_weights(f, weighting):

@@ -15,6 +15,7 @@ import sys
 import threading
 
 from ..runs import RunStore, heartbeats, recover_jobs
+from .worker import MODULE, worker_alive
 
 
 def _die_with_parent():
@@ -49,7 +50,7 @@ class WorkerPool:
         self._thread = None
 
     def _spawn(self):
-        cmd = [sys.executable, "-m", "moo.service.worker", "--runs-dir", str(self.store.root),
+        cmd = [sys.executable, "-m", MODULE, "--runs-dir", str(self.store.root),
                "--parent", str(os.getpid())]
         if self.dask:
             cmd += ["--dask", self.dask]
@@ -58,7 +59,7 @@ class WorkerPool:
 
     def start(self):
         """Re-queue the jobs a previous server left, then start the workers."""
-        recovered = recover_jobs(self.store, full=True)
+        recovered = recover_jobs(self.store, worker_alive, full=True)
         if recovered:
             sys.stderr.write(f"moo serve: {len(recovered)} job(s) left by the last server re-queued, to resume "
                              f"from their checkpoints: {', '.join(recovered)}\n")
@@ -76,9 +77,9 @@ class WorkerPool:
                 self.kill_hung()
                 for i, proc in enumerate(self.procs):
                     if proc.poll() is not None:  # crashed or killed: its job goes back to the queue
-                        recover_jobs(self.store, full=True)
+                        recover_jobs(self.store, worker_alive, full=True)
                         self.procs[i] = self._spawn()
-                recover_jobs(self.store)  # reads the heartbeats only
+                recover_jobs(self.store, worker_alive)  # reads the heartbeats only
             except Exception as exc:  # keep supervising: the workers depend on this thread
                 sys.stderr.write(f"moo serve: worker supervision: {type(exc).__name__}: {exc}\n")
         for proc in self.procs:  # a polite stop: running jobs are marked interrupted

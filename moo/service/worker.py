@@ -11,9 +11,22 @@ import os
 import threading
 import time
 
-from ..runs import RunLocked, RunStore, claim_next, end_job, resume_run
+from ..runs import RunLocked, RunStatus, RunStore, beat, claim_next, end_job, process_alive, resume_run
 
 HEARTBEAT_PERIOD = 2.0  # s
+MODULE = "moo.service.worker"  # how a worker process is started: ``python -m`` this module
+
+
+def worker_alive(pid):
+    """Whether ``pid`` is a live job worker (not a zombie, not a reused pid): the liveness
+    test :func:`moo.runs.recover_jobs` is given. This process counts as one."""
+    if not process_alive(pid):
+        return False
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as fh:
+            return MODULE.encode() in fh.read() or pid == os.getpid()
+    except OSError:
+        return True  # no /proc: trust the pid
 
 
 class _Heartbeat:
@@ -26,7 +39,7 @@ class _Heartbeat:
     def _loop(self):
         while not self.stop.wait(HEARTBEAT_PERIOD):
             try:
-                self.run.beat()
+                beat(self.run)
             except OSError:
                 pass  # a full disk or a removed folder: the job itself will report it
 
@@ -47,20 +60,20 @@ def execute_job(store, run, dask=None):
     with _Heartbeat(run):
         try:
             if m.get("kind") == "sweep":
-                from ..studies import sweep
+                from ..studies import run_sweep
 
                 # conditions one after another (a killed worker leaves no process writing to
                 # the store), each population evaluated on ``workers`` processes
-                sweep(None, None, None, None, workers=1, root=store.root, sweep_id=run.id,
-                      should_stop=run.cancel_requested, evaluation_workers=workers, evaluation_dask=dask)
+                run_sweep(run.id, workers=1, root=store.root, should_stop=run.cancel_requested,
+                          evaluation_workers=workers, evaluation_dask=dask)
             else:
                 resume_run(run.id, workers=workers, dask=dask, root=store.root,
-                           should_stop=run.cancel_requested, stopped="cancelled")
+                           should_stop=run.cancel_requested, stopped=RunStatus.CANCELLED)
         except RunLocked:  # another live process executes it: not ours to mark
             pass
         except Exception as exc:  # the run is marked failed; the worker goes on with the next job
-            if run.manifest()["status"] == "running":
-                run.update(status="failed", error=f"{type(exc).__name__}: {exc}")
+            if run.manifest()["status"] == RunStatus.RUNNING:
+                run.update(status=RunStatus.FAILED, error=f"{type(exc).__name__}: {exc}")
     return run.id
 
 

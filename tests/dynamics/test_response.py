@@ -84,8 +84,8 @@ def test_a_design_evaluates_to_the_same_bits_in_any_batch():
 
     spec = as_spec("problems/younesian2009.toml")
     X = problem_designs(spec, 120, 3)
-    whole, _, _ = evaluate_arrays(spec, X)
-    first, _, _ = evaluate_arrays(spec, X[:47])
-    rest, _, _ = evaluate_arrays(spec, X[47:], chunk=13)
+    whole = evaluate_arrays(spec, X).metrics
+    first = evaluate_arrays(spec, X[:47]).metrics
+    rest = evaluate_arrays(spec, X[47:], chunk=13).metrics
     for k in whole:
         assert np.array_equal(whole[k], np.concatenate([first[k], rest[k]])), k

@@ -17,9 +17,9 @@ import numpy as np
 import pandas as pd
 import pytest
 from fastapi.testclient import TestClient
-from test_runs import assert_same_result, check_front, read_csv
+from run_checks import assert_same_result, check_front, read_csv
 
-from moo import runs as runs_module
+from moo.runs import queue as queue_module
 from moo.runs import RunStore, start_run
 from moo.service.app import create_app, is_loopback, serve
 from moo.service.worker import work_once
@@ -198,8 +198,8 @@ def test_limits_of_inline_problems_and_bodies(service):
 
 
 def test_queue_limit(service, monkeypatch):
-    assert runs_module.QUEUE_LIMIT == 1000  # the limit
-    monkeypatch.setattr(runs_module, "QUEUE_LIMIT", 3)
+    assert queue_module.QUEUE_LIMIT == 1000  # the limit
+    monkeypatch.setattr(queue_module, "QUEUE_LIMIT", 3)
     client, _ = service
     codes = [client.post("/api/runs", json=SMALL).status_code for _ in range(4)]
     assert codes == [202, 202, 202, 429]
@@ -582,11 +582,11 @@ def test_only_service_jobs_are_controlled(service, tmp_path):
 
 
 def test_an_unexpected_error_is_a_json_500(tmp_path, monkeypatch):
-    import moo.service.app as app_module
+    import moo.service.routes as routes_module
 
     app = create_app(tmp_path / "runs", ROOT / "problems", tmp_path / "reports")
     with TestClient(app, base_url="http://127.0.0.1", raise_server_exceptions=False) as client:
-        monkeypatch.setattr(app_module, "problem_files", lambda folder: 1 / 0)
+        monkeypatch.setattr(routes_module, "problem_files", lambda folder: 1 / 0)
         r = client.get("/api/problems")
     assert r.status_code == 500 and r.json() == {"error": "internal error",
                                                  "detail": "ZeroDivisionError: division by zero"}

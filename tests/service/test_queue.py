@@ -13,8 +13,8 @@ from pathlib import Path
 
 
 from moo.evaluation import as_spec
-from moo.runs import RunStore, claim_next, recover_jobs, submit_run
-from moo.service.worker import execute_job, work_once
+from moo.runs import RunStore, claim_next, heartbeat_path, recover_jobs, submit_run
+from moo.service.worker import execute_job, work_once, worker_alive
 
 ROOT = Path(__file__).resolve().parents[2]
 SPEC = as_spec(ROOT / "problems" / "younesian2009.toml")
@@ -46,7 +46,7 @@ def test_a_job_whose_worker_died_is_requeued_and_resumes(tmp_path):
     run, _ = submit_run(SPEC, SMALL, name="orphan", root=tmp_path)
     claim_next(store)
     run.update(pid=dead_pid())  # as if its worker had been killed
-    assert recover_jobs(store) == ["orphan"]
+    assert recover_jobs(store, worker_alive) == ["orphan"]
     m = manifest(store, "orphan")
     assert m["status"] == "queued" and m["job"]["restarts"] == 1
     assert work_once(store) == "orphan"
@@ -65,15 +65,15 @@ def test_a_live_worker_keeps_its_job_and_a_reused_pid_does_not(tmp_path):
     worker = fake_worker()
     try:
         run.update(pid=worker.pid)
-        run.heartbeat_path.write_text(json.dumps({"pid": worker.pid, "time": time.time() - 3600}))
-        assert recover_jobs(store) == [] and manifest(store, "slow")["status"] == "running"
+        heartbeat_path(run).write_text(json.dumps({"pid": worker.pid, "time": time.time() - 3600}))
+        assert recover_jobs(store, worker_alive) == [] and manifest(store, "slow")["status"] == "running"
     finally:
         worker.kill()
         worker.wait()
     other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])  # not a worker
     try:
         run.update(pid=other.pid)  # as if the dead worker's pid had been given to another program
-        assert recover_jobs(store) == ["slow"] and manifest(store, "slow")["status"] == "queued"
+        assert recover_jobs(store, worker_alive) == ["slow"] and manifest(store, "slow")["status"] == "queued"
     finally:
         other.kill()
         other.wait()
@@ -88,14 +88,14 @@ def test_the_pool_kills_a_worker_whose_heartbeat_stopped(tmp_path):
     pool = WorkerPool(tmp_path, count=0, stale_after=60)
     hung, fresh = fake_worker(), fake_worker()
     pool.procs = [hung, fresh]
-    run.heartbeat_path.write_text(json.dumps({"pid": hung.pid, "time": time.time() - 61}))
-    (run.heartbeat_path.parent / "other").write_text(json.dumps({"pid": fresh.pid, "time": time.time()}))
+    heartbeat_path(run).write_text(json.dumps({"pid": hung.pid, "time": time.time() - 61}))
+    (heartbeat_path(run).parent / "other").write_text(json.dumps({"pid": fresh.pid, "time": time.time()}))
     pool.kill_hung()
     assert hung.poll() is not None and fresh.poll() is None
     fresh.kill()
     fresh.wait()
     run.update(pid=hung.pid)
-    assert recover_jobs(store, full=True) == ["hung"]
+    assert recover_jobs(store, worker_alive, full=True) == ["hung"]
 
 
 def test_runs_not_started_by_the_service_are_left_alone(tmp_path):
@@ -103,7 +103,7 @@ def test_runs_not_started_by_the_service_are_left_alone(tmp_path):
 
     run = start_run(SPEC, SMALL, name="cli-run", root=tmp_path)
     run.update(status="interrupted", pid=dead_pid())
-    assert recover_jobs(RunStore(tmp_path), full=True) == []
+    assert recover_jobs(RunStore(tmp_path), worker_alive, full=True) == []
     assert manifest(RunStore(tmp_path), "cli-run")["status"] == "interrupted"
 
 
@@ -126,7 +126,7 @@ def test_the_queue_index_is_repaired_at_start_up(tmp_path):
     markers[0].unlink()  # a kill between the folder and its marker
     done.update(status="completed")  # a marker whose job is no longer queued
     assert claim_next(store) is None  # the stale marker is skipped (and dropped)
-    recover_jobs(store, full=True)
+    recover_jobs(store, worker_alive, full=True)
     assert claim_next(store).id == "lost"
     assert claim_next(store) is None
 
@@ -135,8 +135,8 @@ def test_a_finished_job_leaves_no_heartbeat(tmp_path):
     store = RunStore(tmp_path)
     run, _ = submit_run(SPEC, SMALL, name="hb", root=tmp_path)
     assert work_once(store) == "hb"
-    assert not run.heartbeat_path.exists()
-    assert recover_jobs(store) == [] and manifest(store, "hb")["status"] == "completed"
+    assert not heartbeat_path(run).exists()
+    assert recover_jobs(store, worker_alive) == [] and manifest(store, "hb")["status"] == "completed"
 
 
 def test_a_job_evaluated_on_dask_gives_the_serial_result(tmp_path):

@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from test_runs import assert_same_result
+from run_checks import assert_same_result
 
 from moo.runs import start_run
 

@@ -1,12 +1,16 @@
-"""Plain-text and JSON renderings of evaluation results (no files, no plots)."""
+"""Plain-text and JSON renderings for the CLI and the service: one evaluated design,
+the chosen design of a front, the list of runs, a run's summary and a deviation study's
+tables (no files, no plots). Values in SI for JSON, in the display units of
+:mod:`moo.units` for text.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
-from .dynamics.comfort import comfort_band
-from .dynamics.metrics import metric_names, metric_unit
-from .evaluation import format_value
+from ..analysis import comfort_band, metric_names, metric_unit
+from ..decision import choose, knee_reason
+from ..units import display_unit, format_value, shown
 
 
 def finite_json(obj):
@@ -21,23 +25,14 @@ def finite_json(obj):
 
 
 def chosen_json(spec, front):
-    """The chosen design of a front and why (the knee rule of DESIGN §7), SI units."""
-    from .studies import choose
-
-    k = choose(front, list(spec.objectives), "knee")
+    """The chosen design of a front and why (the knee rule of DESIGN §7), SI units; None
+    for an empty front."""
+    objs = list(spec.objectives)
+    k = choose(front, objs, "knee", spec.maximize)
     if k is None:
         return None
-    objs = list(spec.objectives)
-    if len(objs) == 1:
-        why = f"the design of least {objs[0]}"
-    elif len(objs) == 2:
-        why = ("knee point of the front: with each objective scaled to [0, 1] between the front's best "
-               "and worst values, the design farthest from the line joining the two extreme designs — "
-               "the one where improving either objective further costs most in the other")
-    else:
-        why = "the design nearest the ideal point, each objective scaled to [0, 1] over the front"
     row = front.iloc[k]
-    out = {"index": k, "rule": "knee", "why": why,
+    out = {"index": k, "rule": "knee", "why": knee_reason(objs),
            "design": {v.name: float(row[v.name]) for v in spec.variables},
            "objectives": {o: float(row[o]) for o in objs},
            "constraints": {c.metric: float(row[c.metric]) for c in spec.constraints}}
@@ -74,12 +69,12 @@ def evaluation_table(spec, row):
     for v in spec.variables:
         lines.append(f"  {v.name:8s} {row[v.name]:<12.6g} {v.unit:6s} ({v.path})")
     lines += ["", "metrics"]
+    springs = {e.name for e in spec.vehicle.elements}
     for m in metric_names(spec.vehicle):
-        if "@" in m and m.split("@")[1] in {e.name for e in spec.vehicle.elements}:
+        if "@" in m and m.split("@")[1] in springs:
             continue  # per-spring detail: in --json
-        text = format_value(m, row[m])
         extra = f"  ISO 2631: {comfort_band(row[m])}" if m.startswith("aw") else ""
-        lines.append(f"  {m:28s} {text:>14s}{extra}")
+        lines.append(f"  {m:28s} {format_value(m, row[m]):>14s}{extra}")
     lines += ["", "feasible  " + ("yes" if row["feasible"] else f"no: {row['reason']}"),
               "(per-spring values: --json)"]
     return "\n".join(lines)
@@ -94,9 +89,26 @@ def runs_table(manifests):
     for m in manifests:
         p = m.get("progress", {})
         lines.append(f"{m['id']:48s} {m['status']:11s} {m['algorithm']['name']:9s} {p.get('generation', 0):5d} "
-                     f"{p.get('evaluations', 0):7d} {p.get('feasible', 0):8d} {p.get('hypervolume', 0):8.4f}  "
+                     f"{p.get('evaluations', 0):7d} {p.get('feasible', 0):8d} "
+                     f"{hypervolume_text(p.get('hypervolume', 0)):>8s}  "
                      f"{m['created']}")
     return "\n".join(lines)
+
+
+def hypervolume_text(share):
+    """A hypervolume (share of its box) as printed: '12.57 %'."""
+    return f"{100 * share:.2f} %"
+
+
+def box_words(objectives, maximize, box):
+    """'the box from (0 m/s², 0 MPa) to (0.9376 m/s², 463.3 MPa), fixed at generation 1'."""
+    def point(values):
+        return "(" + ", ".join(format_value(o, -v if o in maximize else v)
+                               for o, v in zip(objectives, values)) + ")"
+
+    when = (f"fixed at generation {box['generation']}" if box.get("generation")
+            else "fixed by the problem file")
+    return f"the box from {point(box['ideal'])} to {point(box['reference'])}, {when}"
 
 
 def _design_line(spec, row):
@@ -105,19 +117,9 @@ def _design_line(spec, row):
 
 def run_summary(run, rows=20):
     """``moo show``: manifest summary, front table with units, best per objective, knee."""
-    from .optimize import knee_point
-
     m = run.manifest()
     spec = run.spec()
-    p = m["progress"]
-    a = m["algorithm"]
-    out = [f"run       {m['id']}  ({m['status']})",
-           f"problem   {m['problem']}  hash {m['problem_hash'][:12]}",
-           f"algorithm {a['name']}  pop {a['pop']}  gen {a['gen']}  seed {a['seed']}  backend {m['backend']}",
-           f"progress  generation {p['generation']}, {p['evaluations']} evaluations, {p['feasible']} feasible, "
-           f"hypervolume {p['hypervolume']:.4f}, {p['elapsed']:.1f} s"]
-    if m.get("error"):
-        out.append(f"error     {m['error']}")
+    out = _run_header(m)
     front = run.front()
     if front is None or not len(front):
         out.append("front     no feasible design yet")
@@ -127,22 +129,13 @@ def run_summary(run, rows=20):
         return "\n".join(out)
     objs = list(spec.objectives)
     front = front.sort_values(objs[0]).reset_index(drop=True)
-    cols = spec.var_names + objs + [c.metric for c in spec.constraints if c.metric not in objs]
-    head = [f"{c}" + (f" [{_unit(spec, c)}]" if _unit(spec, c) else "") for c in cols]
-    widths = [max(len(h), 11) for h in head]
-    shown = front.iloc[np.unique(np.linspace(0, len(front) - 1, min(rows, len(front))).round().astype(int))]
-    out += ["", f"front: {len(front)} designs, feasible and non-dominated"
-            + (f"; {len(shown)} shown, evenly spread (all: moo export {m['id']})" if len(shown) < len(front) else ""),
-            "  " + "  ".join(h.rjust(w) for h, w in zip(head, widths))]
-    for _, row in shown.iterrows():
-        out.append("  " + "  ".join(_cell(spec, c, row[c]).rjust(w) for c, w in zip(cols, widths)))
+    out += _front_lines(spec, front, m["id"], rows)
     out.append("")
     for o in objs:
-        best = front.loc[front[o].idxmin()]
+        best = front.iloc[choose(front, objs, f"best:{o}", spec.maximize)]
         out.append(f"best {o}: {format_value(o, best[o])} at {_design_line(spec, best)}")
-    k = knee_point(front[objs].to_numpy(float))
-    if k is not None and len(objs) >= 2:
-        row = front.iloc[k]
+    if len(objs) >= 2:
+        row = front.iloc[choose(front, objs, "knee", spec.maximize)]
         vals = ", ".join(f"{o} = {format_value(o, row[o])}" for o in objs)
         out.append(f"knee point: {vals} at {_design_line(spec, row)}")
         if "aw_max" in objs:
@@ -150,19 +143,48 @@ def run_summary(run, rows=20):
     return "\n".join(out)
 
 
+def _run_header(m):
+    p, a = m["progress"], m["algorithm"]
+    out = [f"run       {m['id']}  ({m['status']})",
+           f"problem   {m['problem']}  hash {m['problem_hash'][:12]}",
+           f"algorithm {a['name']}  pop {a['pop']}  gen {a['gen']}  seed {a['seed']}  backend {m['backend']}",
+           f"progress  generation {p['generation']}, {p['evaluations']} evaluations, {p['feasible']} feasible, "
+           f"hypervolume {hypervolume_text(p['hypervolume'])}, {p['elapsed']:.1f} s"]
+    if m.get("hypervolume_box"):
+        box = box_words(m["objectives"], m.get("maximize", ()), m["hypervolume_box"])
+        out.append(f"          (the share of {box})")
+    if m.get("error"):
+        out.append(f"error     {m['error']}")
+    return out
+
+
+def _front_lines(spec, front, run_id, rows):
+    """The front table: at most ``rows`` designs evenly spread, values in display units."""
+    objs = list(spec.objectives)
+    cols = spec.var_names + objs + [c.metric for c in spec.constraints if c.metric not in objs]
+    head = [f"{c}" + (f" [{_unit(spec, c)}]" if _unit(spec, c) else "") for c in cols]
+    widths = [max(len(h), 11) for h in head]
+    picked = front.iloc[np.unique(np.linspace(0, len(front) - 1, min(rows, len(front))).round().astype(int))]
+    out = ["", f"front: {len(front)} designs, feasible and non-dominated"
+           + (f"; {len(picked)} shown, evenly spread (all: moo export {run_id})" if len(picked) < len(front) else ""),
+           "  " + "  ".join(h.rjust(w) for h, w in zip(head, widths))]
+    for _, row in picked.iterrows():
+        out.append("  " + "  ".join(_cell(spec, c, row[c]).rjust(w) for c, w in zip(cols, widths)))
+    return out
+
+
 def _unit(spec, col):
     for v in spec.variables:
         if v.name == col:
             return v.unit
-    unit = metric_unit(col)
-    return {"Pa": "MPa", "m": "mm"}.get(unit, "" if unit == "-" else unit)
+    unit = display_unit(col)[0]
+    return "" if unit == "-" else unit
 
 
 def _cell(spec, col, value):
     if col in spec.var_names:
         return f"{value:.5g}"
-    scale = {"Pa": 1e-6, "m": 1e3}.get(metric_unit(col), 1.0)
-    return f"{value * scale:.5g}"
+    return f"{float(shown(col, value)):.5g}"
 
 
 def deviation_tables(study):
@@ -171,19 +193,20 @@ def deviation_tables(study):
     m = study.manifest()
     design = ", ".join(f"{k} = {v:.4g}" for k, v in m["design"].items())
     out = [f"deviation study {m['id']} of run {m['run']} ({m['design_rule']} design: {design})"]
+    cols = ("aw_max", "tau_rms_total_max", "tau_peak_max")
+    heads = [f"{c} [{display_unit(c)[0]}]" for c in cols]
     for param, g in t.groupby("parameter", sort=False):
         out += ["", f"{param}: value × σ, other parameters held",
-                f"  {'σ':>5s} {'value':>11s} {'aw_max [m/s²]':>14s} {'tau_rms_total_max [MPa]':>24s} "
-                f"{'tau_peak_max [MPa]':>19s}  feasible"]
+                f"  {'σ':>5s} {'value':>11s} {heads[0]:>14s} {heads[1]:>24s} {heads[2]:>19s}  feasible"]
         for _, r in g.iterrows():
             ok = "yes" if r["feasible"] in (True, "True") else f"no ({r['reason']})"
-            out.append(f"  {r['sigma']:5.2f} {r['value']:11.5g} {_num(r, 'aw_max', 1):>14s} "
-                       f"{_num(r, 'tau_rms_total_max', 1e-6):>24s} {_num(r, 'tau_peak_max', 1e-6):>19s}  {ok}")
+            out.append(f"  {r['sigma']:5.2f} {r['value']:11.5g} {_num(r, cols[0]):>14s} "
+                       f"{_num(r, cols[1]):>24s} {_num(r, cols[2]):>19s}  {ok}")
     return "\n".join(out)
 
 
-def _num(row, col, scale):
+def _num(row, col):
     try:
-        return f"{float(row[col]) * scale:.4f}"
+        return f"{float(shown(col, float(row[col]))):.4f}"
     except (KeyError, TypeError, ValueError):
         return "-"

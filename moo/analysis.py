@@ -1,0 +1,472 @@
+"""The numbers the report figures and tables show, computed apart from drawing them.
+
+This module owns the report data: the design a run report is about, the convergence of
+a run replayed from its evaluation log with the run's own hypervolume tracker, the
+W_k-weighted acceleration spectra of a design, its time-domain histories, the 40 × 40
+design-space map, the trade-off rows of a front, the curves of a deviation study and the
+layout of a sweep. Everything is SI; :mod:`moo.reports` turns it into display units and
+draws it. Designs become vehicles only through :mod:`moo.design`, physical validity
+comes from :func:`moo.evaluation.evaluate_arrays`, decisions from :mod:`moo.decision`.
+
+The ISO 2631 comfort bands and the metric names and units are re-exported here, so the
+drawing modules need nothing from :mod:`moo.dynamics`.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from .decision import choose, nondominated, objective_matrix, tracker_for
+from .design import assembled, design_vector
+from .dynamics.comfort import COMFORT_BANDS, WEIGHTINGS, comfort_band
+from .dynamics.metrics import metric_names, metric_unit
+from .evaluation import as_spec, evaluate, evaluate_arrays
+
+__all__ = ["COMFORT_BANDS", "Convergence", "DesignMap", "DeviationCurve", "Spectra", "SweepLayout",
+           "acceleration_psd", "chosen_design", "comfort_band", "convergence", "deviation_curves",
+           "design_map", "feasible_mask", "finite_mask", "map_variables", "margin_columns", "metric_names",
+           "metric_unit", "nominal_rows", "source_spec", "spectra", "speed_series", "stress_limit",
+           "sweep_layout", "sweep_variables", "time_histories", "tradeoff_rows"]
+
+
+# ---------------------------------------------------------------- common
+
+def feasible_mask(values):
+    """Boolean array of a ``feasible`` column, whether read as bools or as text."""
+    return np.array([v if isinstance(v, (bool, np.bool_)) else str(v).lower() == "true" for v in values],
+                    dtype=bool)
+
+
+def finite_mask(*arrays):
+    """Rows where every one of the arrays is finite."""
+    ok = np.ones(len(arrays[0]), bool)
+    for a in arrays:
+        ok &= np.isfinite(np.asarray(a, float))
+    return ok
+
+
+def stress_limit(spec):
+    """The first maximum constraint on a stress metric: ``(metric, limit Pa)`` or None."""
+    for c in spec.constraints:
+        if c.metric.startswith("tau") and c.max is not None:
+            return c.metric, float(c.max)
+    return None
+
+
+def source_spec(run):
+    """The problem of a run, of a deviation's source run, or of a sweep's first condition."""
+    from .runs import RunError, RunStore  # the run store pulls in the optimizers: only when asked
+
+    store = RunStore(run.folder.parent)
+    m = run.manifest()
+    if run.kind == "run":
+        return run.spec()
+    if run.kind == "deviation":
+        return store.open(m["run"]).spec()
+    table = run.table("sweep.csv")
+    for rid in ([] if table is None else table["run"]):
+        try:
+            return store.open(str(rid)).spec()
+        except RunError:
+            continue
+    return as_spec(m["problem_file"])
+
+
+def chosen_design(run, spec, front, objectives):
+    """The design a run report is about: ``(row, description, feasible)``.
+
+    The knee point of the front (:func:`moo.decision.choose`; with one objective its best
+    design); without a front, the run's least infeasible design; else ``(None, …)``.
+    """
+    if front is not None and len(front):
+        k = choose(front, objectives, "knee", spec.maximize)
+        what = "knee point of the front" if len(objectives) > 1 else f"best {objectives[0]}"
+        return front.iloc[k], what, True
+    li = run.manifest().get("least_infeasible") or {}
+    if li.get("design"):
+        return pd.Series(li["design"]), "least infeasible design (the run found no feasible design)", False
+    return None, "none (no design evaluated)", False
+
+
+def tradeoff_rows(spec, front, row, objectives, count=12):
+    """Front rows spread evenly along the first objective, plus the chosen one.
+
+    Returns
+    -------
+    rows : list of int
+        Front row numbers, ordered by the first objective.
+    chosen : int or None
+        The front row of ``row`` (matched on the design variables), if it is on the front.
+    """
+    first = front[objectives[0]].to_numpy(float)
+    order = np.argsort(first, kind="stable")
+    pick = sorted(set(np.round(np.linspace(0, len(order) - 1, min(count, len(order)))).astype(int)))
+    rows = list(order[pick])
+    chosen = None
+    if row is not None:
+        match = np.flatnonzero(np.all([np.isclose(front[v].to_numpy(float), float(row[v]), rtol=1e-12)
+                                       for v in spec.var_names], axis=0))
+        if len(match):
+            chosen = int(match[0])
+            if chosen not in rows:
+                rows.append(chosen)
+    rows.sort(key=lambda i: first[i])
+    return rows, chosen
+
+
+# ---------------------------------------------------------------- convergence
+
+@dataclass
+class Convergence:
+    """A run's convergence, generation by generation (:func:`convergence`).
+
+    table : DataFrame
+        ``generation``, ``evaluated``, ``feasible_fraction`` (0…1), ``hypervolume`` (share
+        of the box, 0…1) and, with one objective, ``best`` (best feasible value so far, SI).
+    ideal, reference : dict or None
+        Corners of the hypervolume box by objective, SI values (maximised objectives with
+        their own sign); ``reference`` None while no generation fixed it.
+    fixed_at : int or None
+        Generation the reference point was fixed at; 0 when the problem gives it.
+    """
+
+    table: pd.DataFrame
+    objectives: list
+    maximize: tuple
+    ideal: dict
+    reference: dict | None
+    fixed_at: int | None
+
+
+def convergence(evals, spec):
+    """Hypervolume and feasible fraction per generation, replayed from the evaluation log.
+
+    The log is replayed generation by generation as the run's loop met it: the feasible
+    non-dominated set is updated with each generation's feasible designs and handed, with
+    them, to the problem's :func:`moo.decision.tracker_for`, so the values are the ones
+    the run stored in ``progress.jsonl``.
+
+    Parameters
+    ----------
+    evals : DataFrame
+        The run's ``evaluations.csv``.
+    spec : ProblemSpec
+        The run's problem (objectives, maximised ones, hypervolume box).
+    """
+    objectives, maximize = list(spec.objectives), tuple(spec.maximize)
+    tracker = tracker_for(spec)
+    gen = evals["generation"].to_numpy()
+    feas = feasible_mask(evals["feasible"])
+    front = np.empty((0, len(objectives)))
+    rows = []
+    for g in np.unique(gen):
+        this = gen == g
+        F = objective_matrix(evals[this & feas], objectives, maximize)
+        pool = np.vstack([front, F])
+        if len(pool):
+            front = pool[nondominated(pool)]
+        r = {"generation": int(g), "evaluated": int(this.sum()), "feasible_fraction": float(feas[this].mean()),
+             "hypervolume": tracker(front, F, int(this.sum()), int(g))}
+        if len(objectives) == 1:
+            sign = -1.0 if objectives[0] in maximize else 1.0
+            r["best"] = sign * float(front[:, 0].min()) if len(front) else np.nan
+        rows.append(r)
+    sign = np.array([-1.0 if o in maximize else 1.0 for o in objectives])
+    box = tracker.box()
+    ref = None if box is None else dict(zip(objectives, sign * np.asarray(box["reference"])))
+    return Convergence(pd.DataFrame(rows), objectives, maximize, dict(zip(objectives, sign * tracker.ideal)),
+                       ref, None if box is None else box["generation"])
+
+
+# ---------------------------------------------------------------- spectra
+
+def acceleration_psd(spec, design, f, weighting=None):
+    """Car-body acceleration PSDs of one design at every evaluation point.
+
+    Parameters
+    ----------
+    spec : ProblemSpec
+    design : dict or array_like
+        Variable name → value (SI), or a vector in ``[design]`` order.
+    f : array_like
+        Frequencies, Hz.
+    weighting : str, optional
+        "wk", "wd" or "wk-asymptotic" to apply |W(f)|²; None for unweighted.
+
+    Returns
+    -------
+    dict[str, ndarray]
+        Point name → S_a(f) in (m/s²)²/Hz.
+    """
+    from .dynamics.grid import FrequencyGrid
+    from .dynamics.response import frequency_response
+
+    asm, _ = assembled(spec, design_vector(spec, design)[None])
+    op = spec.operating
+    f = np.asarray(f, dtype=float)
+    H, _, _ = frequency_response(asm.M, asm.C, asm.K, asm.inputs, asm.delays, asm.point_rows,
+                                 np.zeros((len(asm.point_rows), len(asm.delays))),
+                                 FrequencyGrid(f, np.ones_like(f)))
+    S = np.abs(H[0]) ** 2 * op.spectrum().temporal_psd_hz(f, op.speed) * (2 * np.pi * f) ** 4
+    if weighting is not None:
+        S = S * WEIGHTINGS[weighting](f)
+    return dict(zip(spec.vehicle.points, S))
+
+
+@dataclass
+class Spectra:
+    """W_k-weighted acceleration PSDs of the chosen design and of the baseline (:func:`spectra`).
+
+    f : (n_f,) Hz over the analysis band; chosen, baseline : point → (n_f,) (m/s²)²/Hz;
+    baseline_design : variable → SI value; baseline_name : "baseline design" or
+    "mid-bounds design"; evaluated : DataFrame of the two designs' metrics (chosen first).
+    """
+
+    f: np.ndarray
+    chosen: dict
+    baseline: dict
+    baseline_design: dict
+    baseline_name: str
+    evaluated: pd.DataFrame
+
+
+def spectra(spec, design, lines=900):
+    """The chosen design's weighted spectra against the problem's baseline (or mid-bounds) design."""
+    lo, hi = spec.analysis.band
+    f = np.geomspace(lo, hi, lines)
+    base = spec.default_design()
+    ev = evaluate(spec, np.array([design_vector(spec, design), design_vector(spec, base)]))
+    return Spectra(f, acceleration_psd(spec, design, f, weighting="wk"),
+                   acceleration_psd(spec, base, f, weighting="wk"), base,
+                   "baseline design" if spec.baseline else "mid-bounds design", ev)
+
+
+# ---------------------------------------------------------------- time histories
+
+def time_histories(spec, design, sigmas=(0.5, 1.0, 1.5), duration=10.0, dt=1e-3, seed=1):
+    """Acceleration and coil shear stress histories of a design and its wire-diameter deviations.
+
+    The secondary wire diameter (the variable with path ``secondary.coil.d``, else the
+    first wire diameter) is scaled by each σ; every design runs on the same track
+    realisation (periodic, ``duration`` s, :func:`moo.dynamics.timedomain.track_inputs`).
+
+    Returns
+    -------
+    dict
+        ``t`` (N,) s; ``point`` the car-body point of largest a_w and ``spring`` the most
+        stressed spring of the scaled stage (both of the σ = 1 design); ``variable``;
+        per σ: ``acc`` (N,) m/s², ``tau`` (N,) Pa = s·|F_static/n + k₁·δ(t)|, ``design``,
+        ``row`` (the spectral metrics of that design).
+    """
+    from .dynamics.timedomain import track_inputs
+
+    var, stage = _scaled_wire(spec)
+    if var is None:
+        sigmas = (1.0,)
+    designs = [{**design, var.name: design[var.name] * s} if var is not None else dict(design) for s in sigmas]
+    X = np.array([design_vector(spec, d) for d in designs])
+    ev = evaluate(spec, X)
+    point, spring = _worst_point_and_spring(spec, ev.iloc[int(np.argmin(np.abs(np.asarray(sigmas) - 1.0)))],
+                                            stage)
+    band = spec.analysis.band
+    dt = min(dt, 0.4 / band[1])
+    dt = duration / round(duration / dt)
+    op = spec.operating
+    r = track_inputs(op.spectrum(), op.speed, band, duration, dt, assembled(spec, X[:1])[0].delays,
+                     np.random.default_rng(seed), 1)[0]
+    out = {"t": None, "point": point, "spring": None if spring is None else spec.vehicle.elements[spring].name,
+           "stage": stage, "variable": var, "sigmas": list(sigmas), "cases": []}
+    for s, d, x, (_, row) in zip(sigmas, designs, X, ev.iterrows()):
+        case, t = _history(spec, x, r, dt, point, spring, stage)
+        out["cases"].append({"sigma": s, "design": d, "row": row, **case})
+        out["t"] = t if t is not None else out["t"]
+    return out
+
+
+def _scaled_wire(spec):
+    """(the wire-diameter variable the histories scale or None, the stage whose springs they show)."""
+    by_path = {v.path: v for v in spec.variables}
+    var = by_path.get("secondary.coil.d") or next((v for v in spec.variables if v.path.endswith("coil.d")), None)
+    if var is not None:
+        return var, var.path.split(".")[0]
+    return None, next((s.name for s in spec.vehicle.stages if s.coil is not None), None)
+
+
+def _worst_point_and_spring(spec, row, stage):
+    """The car-body point of largest a_w and the index of the stage's most stressed spring."""
+    vehicle = spec.vehicle
+    point = max(vehicle.points, key=lambda p: float(row[f"aw@{p}"]))
+    elements = [j for j, e in enumerate(vehicle.elements) if e.stage == stage] if stage else []
+    spring = max(elements, key=lambda j: float(row[f"tau_peak@{vehicle.elements[j].name}"])) if elements else None
+    return point, spring
+
+
+def _history(spec, x, r, dt, point, spring, stage):
+    """One design's simulated histories: ``({acc, tau, error}, t)``; t None when unstable."""
+    from .dynamics.springs import shear_stress_per_force
+    from .dynamics.timedomain import simulate_histories
+    from .dynamics.vehicle import static_state
+
+    asm, values = assembled(spec, x[None])
+    rows_d = asm.element_rows[[spring]] if spring is not None else np.zeros((0, asm.M.shape[0]))
+    try:
+        t, delta, acc = simulate_histories(asm.M, asm.C[0], asm.K[0], asm.inputs, r, dt, rows_d,
+                                           asm.point_rows[[list(spec.vehicle.points).index(point)]])
+    except ValueError as exc:  # unstable: no steady state to show
+        return {"acc": None, "tau": None, "error": str(exc)}, None
+    tau = None
+    if spring is not None:
+        force, _ = static_state(asm)
+        v = values[stage]
+        sf = float(shear_stress_per_force(v["d"][0], v["D"][0], spec.analysis.stress_factor))
+        tau = sf * np.abs(force[0, spring] / spec.vehicle.stage(stage).springs
+                          + float(v["spring_rate"][0]) * delta[0])
+    return {"acc": acc[0], "tau": tau, "error": None}, t
+
+
+# ---------------------------------------------------------------- the design-space map
+
+@dataclass
+class DesignMap:
+    """Metrics over a grid of two design variables, the others held (:func:`design_map`).
+
+    x, y : the two Variables; X, Y : (n, n) grid values (SI); values : metric → (n, n) SI,
+    NaN where the design is physically invalid; valid : (n, n) bool from
+    :func:`moo.evaluation.evaluate_arrays`; held : the other variables' (Variable, value).
+    """
+
+    x: object
+    y: object
+    X: np.ndarray
+    Y: np.ndarray
+    values: dict
+    valid: np.ndarray
+    held: list = field(default_factory=list)
+
+
+def map_variables(spec):
+    """The two variables a design map spans: secondary damping × wire diameter if there, else the first two."""
+    by_path = {v.path: v for v in spec.variables}
+    a, b = by_path.get("secondary.damping"), by_path.get("secondary.coil.d")
+    if a is not None and b is not None:
+        return a, b
+    return spec.variables[0], spec.variables[1]
+
+
+def _axis(var, n):
+    return np.geomspace(var.lower, var.upper, n) if var.log else np.linspace(var.lower, var.upper, n)
+
+
+def design_map(spec, row, metrics, n=40):
+    """Evaluate ``metrics`` on an n × n grid over :func:`map_variables`, in one call.
+
+    Parameters
+    ----------
+    spec : ProblemSpec
+    row : mapping
+        The design the other variables are held at (SI).
+    metrics : sequence of str
+        Metrics to keep.
+    n : int
+        Grid points per variable (geometric spacing for log-scaled variables).
+    """
+    vx, vy = map_variables(spec)
+    GX, GY = np.meshgrid(_axis(vx, n), _axis(vy, n))
+    X = np.tile([float(row[v]) for v in spec.var_names], (GX.size, 1))
+    X[:, spec.var_names.index(vx.name)] = GX.ravel()
+    X[:, spec.var_names.index(vy.name)] = GY.ravel()
+    result = evaluate_arrays(spec, X)
+    valid = result.valid.reshape(GX.shape)
+    values = {m: np.where(valid, np.asarray(result.metrics[m], float).reshape(GX.shape), np.nan)
+              for m in dict.fromkeys(metrics)}
+    held = [(v, float(row[v.name])) for v in spec.variables if v not in (vx, vy)]
+    return DesignMap(vx, vy, GX, GY, values, valid, held)
+
+
+# ---------------------------------------------------------------- deviation studies
+
+@dataclass
+class DeviationCurve:
+    """One parameter of a deviation study, rows sorted by σ (:func:`deviation_curves`).
+
+    table : its rows of ``deviation.csv``; sigma, value, feasible : (n,) arrays;
+    nominal : the parameter's value at the σ nearest 1 (the chosen design), 0 if none.
+    """
+
+    parameter: str
+    table: pd.DataFrame
+    sigma: np.ndarray
+    value: np.ndarray
+    feasible: np.ndarray
+    nominal: float
+
+
+def deviation_curves(table):
+    """One :class:`DeviationCurve` per parameter of a ``deviation.csv``, in table order."""
+    curves = []
+    for p in dict.fromkeys(table["parameter"]):
+        d = table[table["parameter"] == p].sort_values("sigma").reset_index(drop=True)
+        s, value = d["sigma"].to_numpy(float), d["value"].to_numpy(float)
+        nominal = float(value[np.argmin(np.abs(s - 1))]) if len(s) else 0.0
+        curves.append(DeviationCurve(p, d, s, value, feasible_mask(d["feasible"]), nominal))
+    return curves
+
+
+def nominal_rows(table):
+    """The rows of a deviation table at σ = 1 (the chosen design)."""
+    return table[np.isclose(table["sigma"].to_numpy(float), 1.0)]
+
+
+# ---------------------------------------------------------------- sweeps
+
+@dataclass
+class SweepLayout:
+    """What a sweep covers (:func:`sweep_layout`): its distinct speeds (m/s),
+    eccentricities (m) and track classes, the feasible conditions, and the reference
+    eccentricity and class (the problem's own, if swept) that the figures hold."""
+
+    feasible: np.ndarray
+    speeds: list
+    eccentricities: list
+    classes: list
+    ref_eccentricity: float
+    ref_class: int
+
+
+def sweep_layout(spec, table):
+    """The :class:`SweepLayout` of a ``sweep.csv``."""
+    ecc = sorted(table["eccentricity"].unique())
+    classes = sorted(table["track_class"].unique())
+    op = spec.operating
+    return SweepLayout(feasible_mask(table["feasible"]), sorted(table["speed"].unique()), ecc, classes,
+                       op.eccentricity if op.eccentricity in ecc else ecc[0],
+                       op.track_class if op.track_class in classes else classes[0])
+
+
+def sweep_variables(spec):
+    """The variables the sweep figures show: path → Variable (or None) for the primary
+    and secondary dampings and wire diameters."""
+    by_path = {v.path: v for v in spec.variables}
+    return {p: by_path.get(p) for p in ("primary.damping", "secondary.damping", "primary.coil.d",
+                                        "secondary.coil.d")}
+
+
+def speed_series(table, column):
+    """(speed m/s, value, feasible) of the rows of a sweep table, sorted by speed."""
+    d = table.sort_values("speed")
+    return d["speed"].to_numpy(float), d[column].to_numpy(float), feasible_mask(d["feasible"])
+
+
+def margin_columns(table):
+    """The constraint-margin columns of a sweep table: ``(column, metric, "≤" or "≥", "SI" or "-")``."""
+    out = []
+    for c in table.columns:
+        m = re.fullmatch(r"margin:(.+?)(<=|>=) \[(SI|-)\]", c)
+        if m:
+            metric, op, kind = m.groups()
+            out.append((c, metric, "≤" if op == "<=" else "≥", kind))
+    return out

@@ -1,0 +1,260 @@
+"""Executing runs: start, resume, and the generation loop with its bookkeeping.
+
+After every generation the loop appends the generation's designs to the evaluation log,
+updates the archive (feasible non-dominated set, least-infeasible design, hypervolume),
+writes the progress line and the checkpoint, then the manifest — in that order, so a
+kill at any moment loses at most the generation in flight (:mod:`moo.runs.store`).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+import pandas as pd
+
+from .. import optimize
+from ..decision import nondominated, objective_matrix, tracker_for
+from ..dynamics.metrics import metric_names
+from ..evaluation import as_spec
+from ..parallel import SerialBackend, make_backend
+from ..problem import SuspensionProblem
+from ..spec import AlgorithmSettings
+from .queue import enqueue
+from .store import RunError, RunStatus, RunStore, process_alive, progress_record, remove_temporaries
+
+
+class _State:
+    """What a checkpoint holds besides the algorithm."""
+
+    def __init__(self, spec):
+        self.objectives = list(spec.objectives)
+        self.maximize = tuple(spec.maximize)
+        self.tracker = tracker_for(spec)
+        self.front = None  # DataFrame of the feasible non-dominated rows so far
+        self.least_infeasible = None  # (violation, row dict)
+        self.feasible = 0
+        self.evaluations = 0
+        self.log_length = 0
+        self.elapsed = 0.0
+        self.hypervolume = 0.0
+        self.generation = 0
+
+    def objective_matrix(self, rows):
+        return objective_matrix(rows, self.objectives, self.maximize)
+
+
+def _rows(problem, batches, generation):
+    """The log rows of a generation's batches, and which designs are physically valid."""
+    if not batches:
+        return None, None
+    frames = []
+    names = metric_names(problem.spec.vehicle)
+    for X, result in batches:
+        df = pd.DataFrame(X, columns=problem.var_names)
+        df.insert(0, "generation", generation)
+        df = pd.concat([df, pd.DataFrame({k: result.metrics[k] for k in names})], axis=1)
+        df["feasible"] = result.feasible
+        df["reason"] = result.reason
+        frames.append(df)
+    return pd.concat(frames, ignore_index=True), np.concatenate([r.valid for _, r in batches])
+
+
+def _violation(problem, df, valid):
+    """Summed constraint violation of each row (penalties for physically invalid designs)."""
+    _, G = problem.objectives_and_constraints({c: df[c].to_numpy() for c in df.columns}, valid)
+    return np.clip(G, 0, None).sum(axis=1) if G.size else np.zeros(len(df))
+
+
+def _advance_state(state, problem, rows, valid):
+    state.evaluations += len(rows)
+    ok = rows["feasible"].to_numpy(bool)
+    feas = rows[ok]
+    state.feasible += len(feas)
+    pool = feas if state.front is None else pd.concat([state.front, feas], ignore_index=True)
+    if len(pool):
+        state.front = pool.iloc[nondominated(state.objective_matrix(pool))].reset_index(drop=True)
+    front = state.objective_matrix(state.front) if state.front is not None else np.empty((0, len(state.objectives)))
+    state.hypervolume = state.tracker(front, state.objective_matrix(feas), len(rows), state.generation)
+    if len(feas) < len(rows):
+        bad = rows[~ok]
+        v = _violation(problem, bad, valid[~ok])
+        i = int(np.argmin(v))
+        if state.least_infeasible is None or v[i] < state.least_infeasible[0]:
+            state.least_infeasible = (float(v[i]), bad.iloc[i].to_dict())
+
+
+def _progress(state):
+    return progress_record(state.generation, state.evaluations, state.feasible, state.hypervolume,
+                           round(state.elapsed, 3))
+
+
+def execute(run, algorithm, problem, state, on_progress=None, should_stop=lambda: False):
+    """The generation loop with its bookkeeping: log, front, checkpoint, manifest."""
+    t0 = time.perf_counter() - state.elapsed
+    last_front = [-np.inf]
+
+    def on_generation(alg):
+        state.generation += 1
+        rows, valid = _rows(problem, problem.drain(), state.generation)
+        if rows is not None:
+            _advance_state(state, problem, rows, valid)
+            state.log_length = run.append_rows(rows)
+        state.elapsed = time.perf_counter() - t0
+        # front.csv is a view of the checkpointed archive: refreshed at most once a second
+        # while running, and always after the last generation.
+        if state.front is not None and (state.elapsed - last_front[0] >= 1.0 or not alg.has_next()):
+            run.write_front(state.front)
+            last_front[0] = state.elapsed
+        # The progress line goes first: a kill before the checkpoint leaves a line that the
+        # resume cuts and writes again, never a generation without its line.
+        run.append_progress(_progress(state))
+        run.save_checkpoint({"algorithm": alg, "state": state})
+        run.update(progress=_progress(state), least_infeasible=_least(state),
+                   hypervolume_box=state.tracker.box())
+        if on_progress:
+            on_progress(_progress(state))
+
+    optimize.run_generations(algorithm, on_generation, should_stop)
+    return state
+
+
+def _least(state):
+    if state.least_infeasible is None:
+        return None
+    v, row = state.least_infeasible
+    return {"violation": v, "design": {k: row[k] for k in row if k != "generation"}}
+
+
+def start_run(problem, algorithm=None, workers=None, dask=None, name=None, root=None, on_progress=None,
+              operating=None, should_stop=lambda: False):
+    """Create a run and execute it to the end.
+
+    Parameters
+    ----------
+    problem : path or ProblemSpec
+    algorithm : dict, optional
+        Overrides of the problem's ``[algorithm]`` (name, pop, gen, evaluations, seed, …).
+    workers, dask : optional
+        Parallel evaluation (see :mod:`moo.parallel`).
+    name : str, optional
+        Run id to use (a safe folder name).
+    root : path, optional
+        Run store folder.
+    operating : dict, optional
+        ``speed``, ``eccentricity``, ``track_class`` overrides.
+
+    Returns
+    -------
+    Run
+    """
+    spec = as_spec(problem, **(operating or {}))
+    settings = spec.algorithm.overridden(algorithm)
+    settings.validated()
+    backend = make_backend(workers, dask)  # fails before any folder exists
+    try:
+        prob = SuspensionProblem(spec, backend)
+        algo = optimize.build(settings, prob)  # validates the algorithm against the problem
+        run = RunStore(root).create(spec, settings, backend.name, name)
+        with run.locked():
+            return _drive(run, algo, prob, _State(spec), on_progress, should_stop)
+    finally:
+        backend.close()
+
+
+def resume_run(run_id, workers=None, dask=None, root=None, on_progress=None, should_stop=lambda: False,
+               stopped=RunStatus.INTERRUPTED):
+    """Continue an interrupted, failed or killed run from its last checkpoint.
+
+    The algorithm's random generator is restored from the checkpoint, so the run ends
+    with exactly the result an uninterrupted run would have reached. A queued job starts
+    here too (it has no checkpoint yet). ``stopped`` is the status when ``should_stop``
+    ends the run early.
+    """
+    run = RunStore(root).open(run_id)
+    m = run.manifest()
+    if m["status"] == RunStatus.COMPLETED:
+        raise RunError(f"run {run_id!r} is {m['status']}; there is nothing to resume")
+    if m["status"] == RunStatus.RUNNING and process_alive(m.get("pid")) and m.get("pid") != os.getpid():
+        raise RunError(f"run {run_id!r} is still running (pid {m['pid']})")
+    backend = make_backend(workers, dask)
+    try:
+        with run.locked():
+            return _resume_locked(run, m, backend, on_progress, should_stop, stopped)
+    finally:
+        backend.close()
+
+
+def _resume_locked(run, m, backend, on_progress, should_stop, stopped):
+    remove_temporaries(run.folder)
+    spec = run.spec()
+    settings = AlgorithmSettings(**m["algorithm"])
+    checkpoint = run.load_checkpoint()
+    if checkpoint is None:  # killed before its first generation completed
+        run.cut_log(_header_length(run))
+        prob = SuspensionProblem(spec, backend)
+        algo, state = optimize.build(settings, prob), _State(spec)
+    else:
+        algo, state = checkpoint["algorithm"], checkpoint["state"]
+        prob = algo.problem
+        prob.backend = backend
+        run.cut_log(state.log_length)
+    run.cut_progress(state.generation)
+    run.update(status=RunStatus.RUNNING, pid=os.getpid(), error=None, backend=backend.name)
+    return _drive(run, algo, prob, state, on_progress, should_stop, stopped)
+
+
+def _header_length(run):
+    with open(run.folder / "evaluations.csv", "rb") as fh:
+        return len(fh.readline())
+
+
+def _drive(run, algo, prob, state, on_progress, should_stop, stopped=RunStatus.INTERRUPTED):
+    main = threading.current_thread() is threading.main_thread()  # only it may set handlers
+    previous = signal.getsignal(signal.SIGTERM) if main else None
+    if previous is signal.SIG_DFL:  # a polite kill marks the run interrupted
+        signal.signal(signal.SIGTERM, lambda *a: (_ for _ in ()).throw(KeyboardInterrupt()))
+    try:
+        with run.marking_failures():
+            try:
+                execute(run, algo, prob, state, on_progress, should_stop)
+            finally:  # the throttled front view may lag by up to a second
+                if state.front is not None:
+                    run.write_front(state.front)
+    finally:
+        if previous is signal.SIG_DFL:
+            signal.signal(signal.SIGTERM, previous)
+    done = not algo.has_next()
+    extra = {"slsqp": getattr(algo, "results", None)} if hasattr(algo, "results") else {}
+    run.update(status=RunStatus.COMPLETED if done else stopped, **extra)
+    return run
+
+
+def submit_run(spec, algorithm=None, name=None, workers=None, idempotency_key=None, request_hash=None,
+               root=None):
+    """Queue a run of ``spec`` for the service's workers, validated as :func:`start_run`
+    validates (algorithm settings, algorithm against problem). Returns ``(run, created)``."""
+    settings = spec.algorithm.overridden(algorithm)
+    settings.validated()
+    optimize.build(settings, SuspensionProblem(spec, SerialBackend()))
+    store = RunStore(root)
+    return enqueue(store, lambda job: store.create(spec, settings, "pending", name, status=RunStatus.QUEUED,
+                                                 job=job),
+                   workers, idempotency_key, request_hash)
+
+
+def progress_fraction(manifest):
+    """Share of a run or sweep done, 0…1, from its manifest's progress and settings."""
+    p, a = manifest.get("progress", {}), manifest.get("algorithm", {})
+    if manifest.get("status") == RunStatus.COMPLETED:
+        return 1.0
+    if manifest.get("kind") == "sweep":
+        return p.get("conditions_done", 0) / max(p.get("conditions", 1), 1)
+    if a.get("name") == "slsqp":
+        return 0.0
+    if a.get("evaluations"):
+        return min(p.get("evaluations", 0) / a["evaluations"], 1.0)
+    return min(p.get("generation", 0) / max(a.get("gen", 1), 1), 1.0)

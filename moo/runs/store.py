@@ -1,0 +1,507 @@
+"""The run store: every byte written under ``runs/`` is written here.
+
+Layout of one run, ``runs/<id>/``:
+
+- ``run.json``: the manifest (:func:`new_manifest`): id, kind, status
+  (:class:`RunStatus`), times, seed, algorithm settings, package versions, problem hash,
+  progress, error, and for jobs of the service's queue a ``job`` record;
+- ``problem.toml``: the exact problem, vehicle inlined, operating point and algorithm
+  as used;
+- ``evaluations.csv``: every evaluated design (generation, variables, every metric,
+  feasible, reason), an append-only log: each generation's rows are appended and
+  fsynced *before* the checkpoint that records the file's length, and a resume first
+  cuts the file back to that length, so a kill at any moment leaves it consistent;
+- ``front.csv``: the feasible non-dominated set so far, with all metrics;
+- ``checkpoint.pkl``: the algorithm (its random generator included), the archive and
+  the log length after the last completed generation;
+- ``progress.jsonl``: one line per completed generation (the service's live events);
+- ``cancel``: present when a cancel was asked; the run stops at the next generation.
+
+Every file but the logs is replaced atomically (temporary file in the same folder,
+fsync, ``os.replace``). The job queue (:mod:`moo.runs.queue`) and the generation loop
+(:mod:`moo.runs.execute`) write through this module.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import enum
+import hashlib
+import io
+import json
+import os
+import pickle
+import re
+import shutil
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..dynamics.metrics import metric_names
+from ..spec import problem_document, problem_from_dict
+
+RUN_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")
+
+
+class RunStatus(enum.StrEnum):
+    """The status of a run, sweep or study, as its manifest stores it."""
+
+    QUEUED = "queued"            # a job waiting for a service worker
+    RUNNING = "running"
+    COMPLETED = "completed"
+    FAILED = "failed"            # an error; the checkpoint is kept
+    INTERRUPTED = "interrupted"  # Ctrl-C, SIGTERM or a dead worker; resumable
+    CANCELLED = "cancelled"      # asked by a user; resumable
+
+    def is_finished(self):
+        """No process will change it again unless asked to (completed, failed, cancelled)."""
+        return self in (RunStatus.COMPLETED, RunStatus.FAILED, RunStatus.CANCELLED)
+
+    def is_resumable(self):
+        """A resume (or a re-queue) can continue it from its checkpoint."""
+        return self in (RunStatus.FAILED, RunStatus.INTERRUPTED, RunStatus.CANCELLED)
+
+
+class RunError(RuntimeError):
+    """A run that cannot be created, found or resumed."""
+
+
+class RunLocked(RunError):
+    """A run being executed by another live process."""
+
+
+def default_root():
+    return Path(os.environ.get("MOO_RUNS_DIR", "runs"))
+
+
+def check_run_id(run_id):
+    """A run id is a safe folder name (no separators, no '..')."""
+    if not isinstance(run_id, str) or not RUN_ID.match(run_id) or ".." in run_id:
+        raise RunError(f"invalid run id {run_id!r}: expected letters, digits, '.', '_', '-' "
+                       f"(starting with a letter or digit, at most 128)")
+    return run_id
+
+
+def safe_id(text):
+    """``text`` made a valid run id: other characters become '-', at most 120 kept."""
+    text = re.sub(r"[^A-Za-z0-9._-]+", "-", text).replace("..", ".").lstrip("._-")
+    return (text or "run")[:120]
+
+
+def write_atomic(path, data):
+    """Write bytes or text to ``path`` atomically: temp file in the folder, fsync, replace."""
+    path = Path(path)
+    data = data.encode() if isinstance(data, str) else data
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:  # an error or a polite kill mid-write leaves no temporary file
+        tmp.unlink(missing_ok=True)
+        raise
+    _fsync_dir(path.parent)
+
+
+def remove_temporaries(folder):
+    """Temporary files of atomic writes cut short by a hard kill (``.NAME.PID.tmp``)."""
+    for tmp in Path(folder).glob(".*.tmp"):
+        tmp.unlink(missing_ok=True)
+
+
+def _fsync_dir(folder):
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _now():
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def _versions():
+    import joblib
+    import pymoo
+    import scipy
+
+    from .. import __version__
+
+    return {"railmoo": __version__, "numpy": np.__version__, "scipy": scipy.__version__,
+            "pymoo": pymoo.__version__, "pandas": pd.__version__, "joblib": joblib.__version__}
+
+
+def _toml(doc):
+    import tomli_w
+
+    return tomli_w.dumps(doc)
+
+
+def progress_record(generation=0, evaluations=0, feasible=0, hypervolume=0.0, elapsed=0.0, **extra):
+    """The ``progress`` record of a manifest (and of each line of ``progress.jsonl``)."""
+    return {"generation": generation, "evaluations": evaluations, "feasible": feasible,
+            "hypervolume": hypervolume, "elapsed": elapsed, **extra}
+
+
+def new_manifest(run_id, kind, status, **fields):
+    """The manifest of a new run, sweep or study: the one place its common fields are set."""
+    m = {"id": run_id, "kind": kind, "status": RunStatus(status), "created": _now(), "updated": _now(),
+         "pid": os.getpid(), "versions": _versions(), **fields}
+    if m.get("job") is None:
+        m.pop("job", None)
+    return json.dumps(m, indent=2, default=_json_default)
+
+
+class Run:
+    """One run folder."""
+
+    def __init__(self, folder):
+        self.folder = Path(folder)
+        self.id = self.folder.name
+
+    # -- files
+    @property
+    def manifest_path(self):
+        return self.folder / "run.json"
+
+    def manifest(self):
+        try:
+            return json.loads(self.manifest_path.read_text())
+        except FileNotFoundError:
+            raise RunError(f"run {self.id!r}: no run.json in {self.folder}") from None
+
+    def update(self, **fields):
+        m = self.manifest()
+        m.update(fields, updated=_now())
+        write_atomic(self.manifest_path, json.dumps(m, indent=2, default=_json_default))
+        return m
+
+    def spec(self):
+        import tomllib
+
+        path = self.folder / "problem.toml"
+        return problem_from_dict(tomllib.loads(path.read_text()), str(path), Path.cwd())
+
+    def evaluations(self):
+        return _read_csv(self.folder / "evaluations.csv")
+
+    def front(self):
+        path = self.folder / "front.csv"
+        if not path.exists():
+            return None
+        return _read_csv(path)
+
+    # -- the log and the checkpoint
+    def append_rows(self, df):
+        """Append rows to evaluations.csv, fsynced; returns the file's new length (bytes)."""
+        with open(self.folder / "evaluations.csv", "ab") as fh:
+            fh.write(csv_text(df, header=False).encode())
+            fh.flush()
+            os.fsync(fh.fileno())
+            return fh.tell()
+
+    def cut_log(self, length):
+        with open(self.folder / "evaluations.csv", "r+b") as fh:
+            fh.truncate(length)
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    @contextlib.contextmanager
+    def locked(self):
+        """Hold ``.lock`` (created exclusively, holding our pid) while the run executes,
+        so two ``moo resume`` of one run cannot interleave; a stale lock is taken over."""
+        path = self.folder / ".lock"
+        for _ in range(2):
+            try:
+                fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+                break
+            except FileExistsError:
+                try:
+                    pid = int(path.read_text() or 0)
+                except (OSError, ValueError):
+                    pid = 0
+                if process_alive(pid) and pid != os.getpid():
+                    raise RunLocked(f"run {self.id!r} is being executed by process {pid}") from None
+                path.unlink(missing_ok=True)
+        else:
+            raise RunError(f"run {self.id!r}: cannot take its lock {path}")
+        with os.fdopen(fd, "w") as fh:
+            fh.write(str(os.getpid()))
+        try:
+            yield self
+        finally:
+            path.unlink(missing_ok=True)
+
+    @contextlib.contextmanager
+    def marking_failures(self):
+        """Mark the run ``interrupted`` (Ctrl-C, SIGTERM) or ``failed`` (with the error)."""
+        try:
+            yield self
+        except KeyboardInterrupt:
+            self.update(status=RunStatus.INTERRUPTED)
+            raise
+        except Exception as exc:
+            self.update(status=RunStatus.FAILED, error=f"{type(exc).__name__}: {exc}")
+            raise
+
+    def save_checkpoint(self, state):
+        try:
+            data = pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+        except (pickle.PicklingError, AttributeError, TypeError):
+            # Some pymoo operators (GA's tournament) hold decorated local functions that
+            # plain pickle refuses; cloudpickle stores them by value (and is slower).
+            import cloudpickle
+
+            data = cloudpickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+        write_atomic(self.folder / "checkpoint.pkl", data)
+
+    def load_checkpoint(self):
+        path = self.folder / "checkpoint.pkl"
+        if not path.exists():
+            return None
+        with open(path, "rb") as fh:
+            try:
+                return pickle.load(fh)
+            except (AttributeError, ImportError) as exc:  # classes that moved or changed since
+                raise RunError(f"run {self.id!r}: its checkpoint was written by another version of "
+                               f"railmoo ({exc}); it cannot be resumed, start the run again") from None
+
+    def write_front(self, df):
+        write_atomic(self.folder / "front.csv", csv_text(df))
+
+    def write_table(self, name, df):
+        """A study table (``sweep.csv``, ``deviation.csv``) beside the manifest."""
+        write_atomic(self.folder / name, csv_text(df))
+
+    def table(self, name):
+        path = self.folder / name
+        if not path.exists():
+            return None
+        return _read_csv(path)
+
+    @property
+    def kind(self):
+        return self.manifest().get("kind", "run")
+
+    def evaluation_page(self, offset=0, limit=1000):
+        """Rows ``offset … offset+limit-1`` of the evaluation log and its total row count.
+
+        Reads complete lines only: a generation being appended is not half-shown."""
+        path = self.folder / "evaluations.csv"
+        picked, total = [], 0
+        with open(path, "rb") as fh:
+            header = fh.readline()
+            for line in fh:
+                if not line.endswith(b"\n"):
+                    break
+                if offset <= total < offset + limit:
+                    picked.append(line)
+                total += 1
+        df = _read_csv(io.BytesIO(header + b"".join(picked)))
+        return df, total
+
+    # -- the progress log (one JSON line per generation)
+    def append_progress(self, progress):
+        with open(self.folder / "progress.jsonl", "ab") as fh:
+            fh.write((json.dumps(progress) + "\n").encode())
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    def progress_lines(self, offset=0):
+        """(progress records appended since byte ``offset``, the new offset). A file cut
+        shorter by a resume is read again from its start."""
+        try:
+            with open(self.folder / "progress.jsonl", "rb") as fh:
+                if os.fstat(fh.fileno()).st_size < offset:
+                    offset = 0
+                fh.seek(offset)
+                data = fh.read()
+        except FileNotFoundError:
+            return [], offset
+        end = data.rfind(b"\n") + 1
+        return [json.loads(line) for line in data[:end].splitlines()], offset + end
+
+    def cut_progress(self, generation):
+        """Drop the progress lines after ``generation`` (those of generations a resume redoes)."""
+        lines, _ = self.progress_lines()
+        kept = "".join(json.dumps(p) + "\n" for p in lines if p["generation"] <= generation)
+        write_atomic(self.folder / "progress.jsonl", kept)
+
+    # -- cancel requests (written by the queue, read by the generation loop)
+    def request_cancel(self):
+        write_atomic(self.folder / "cancel", _now())
+
+    def cancel_requested(self):
+        return (self.folder / "cancel").exists()
+
+    @property
+    def status(self):
+        """The :class:`RunStatus` of the manifest."""
+        return RunStatus(self.manifest()["status"])
+
+
+def csv_text(df, header=True):
+    """CSV of a DataFrame, floats written with ``repr`` (exact round trip), NaN empty.
+
+    Several times faster than ``DataFrame.to_csv`` for the wide metric tables."""
+    import csv
+
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    if header:
+        writer.writerow(df.columns)
+    cols = []
+    for name in df.columns:
+        values = df[name].to_numpy()
+        if values.dtype.kind == "f":
+            cols.append(["" if v != v else repr(v) for v in values.tolist()])
+        else:
+            cols.append([str(v) for v in values.tolist()])
+    writer.writerows(zip(*cols))
+    return buf.getvalue()
+
+
+def _read_csv(path):
+    """A run-store table: numbers as floats (NaN where empty), ``reason`` as text."""
+    df = pd.read_csv(path, dtype={"reason": object})
+    if "reason" in df:
+        df["reason"] = df["reason"].astype(object).where(df["reason"].notna(), "").astype(str)
+    return df
+
+
+def _json_default(o):
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, np.bool_):
+        return bool(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(repr(o))
+
+
+class RunStore:
+    """The folder of runs (``runs/`` by default, ``MOO_RUNS_DIR`` overrides)."""
+
+    def __init__(self, root=None):
+        self.root = Path(root) if root is not None else default_root()
+
+    def open(self, run_id):
+        check_run_id(run_id)
+        folder = self.root / run_id
+        if not (folder / "run.json").exists():
+            raise RunError(f"unknown run {run_id!r} (no {folder}/run.json)")
+        return Run(folder)
+
+    def list(self):
+        out = []
+        if not self.root.exists():
+            return out
+        for folder in sorted(self.root.iterdir()):
+            if folder.is_dir() and not folder.name.startswith(".") and (folder / "run.json").exists():
+                try:
+                    out.append(Run(folder).manifest())
+                except (RunError, json.JSONDecodeError):
+                    continue
+        return out
+
+    def newest(self, kinds=None):
+        """Id of the most recently created run (of the given kinds: run, sweep, deviation)."""
+        runs = [m for m in self.list() if kinds is None or m.get("kind", "run") in kinds]
+        if not runs:
+            what = " or ".join(kinds) if kinds else "run"
+            raise RunError(f"no {what} in {self.root}")
+        return max(runs, key=lambda m: (m["created"], m["id"]))["id"]
+
+    def _new_folder(self, base_id, files):
+        """A run folder with ``files`` (name → callable(run_id) → text), complete or not at
+        all: written in a hidden folder, then renamed. A taken id gets a suffix -2, -3, …"""
+        check_run_id(base_id)
+        base_id = base_id[:120]  # room for a -N suffix within the 128 characters of an id
+        self.root.mkdir(parents=True, exist_ok=True)
+        run_id, k = base_id, 1
+        while (self.root / run_id).exists():
+            k += 1
+            run_id = f"{base_id}-{k}"
+        tmp = self.root / f".creating-{run_id}-{os.getpid()}"
+        tmp.mkdir()
+        try:
+            for name, text in files.items():
+                write_atomic(tmp / name, text(run_id))
+            try:
+                os.replace(tmp, self.root / run_id)
+            except OSError:
+                raise RunError(f"run id {run_id!r} was taken by another process; try again") from None
+            _fsync_dir(self.root)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return Run(self.root / run_id)
+
+    def create_study(self, kind, base_id, manifest, spec=None):
+        """A study folder (sweep or deviation) with its manifest, and with ``spec`` its
+        exact problem as ``problem.toml`` (vehicle inlined)."""
+        fields = dict(manifest)
+        status = fields.pop("status")
+        files = {"problem.toml": lambda _: _toml(problem_document(spec, spec.algorithm))} if spec else {}
+        return self._new_folder(base_id, {**files,
+                                          "run.json": lambda run_id: new_manifest(run_id, kind, status, **fields)})
+
+    def create(self, spec, settings, backend_name, name=None, status=RunStatus.RUNNING, job=None):
+        """A new run folder: manifest, exact problem, evaluation log header."""
+        doc = problem_document(spec, settings)
+        problem_text = _toml(doc)
+        stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%d-%H%M%S")
+        header = ",".join(["generation", *spec.var_names, *metric_names(spec.vehicle), "feasible", "reason"])
+
+        def manifest(run_id):
+            return new_manifest(
+                run_id, "run", status, name=name or spec.name, problem=spec.name, problem_file=spec.file,
+                seed=settings.seed, algorithm=asdict(settings), backend=backend_name,
+                problem_hash=hashlib.sha256(problem_text.encode()).hexdigest(),
+                objectives=list(spec.objectives), maximize=list(spec.maximize),
+                constraints=[asdict(c) for c in spec.constraints], progress=progress_record(), error=None,
+                job=job)
+
+        return self._new_folder(name or safe_id(f"{spec.name}-{stamp}-s{settings.seed}"), {
+            "problem.toml": lambda _: problem_text, "evaluations.csv": lambda _: header + "\n",
+            "run.json": manifest})
+
+
+@contextlib.contextmanager
+def flock(path, wait=True):
+    """Hold an exclusive ``flock`` on ``path`` (freed by any death of its holder); with
+    ``wait=False``, BlockingIOError when another process holds it."""
+    import fcntl
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        yield
+
+
+def process_alive(pid):
+    """Whether process ``pid`` exists and is not a zombie (a killed worker not yet reaped)."""
+    if not pid:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return True

@@ -1,0 +1,43 @@
+"""Behaviour kept across the restructuring of issue 9: runs with fixed seeds give the
+front.csv and evaluations.csv that the code before it wrote (stored in tests/fixtures,
+written by commit 57c4e29 with one BLAS thread)."""
+
+import gzip
+import io
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from moo.runs import start_run
+from run_checks import GA, NSGA, ROOT
+
+FIXTURES = ROOT / "tests" / "fixtures" / "before-issue9"
+
+
+def _table(data):
+    return pd.read_csv(io.BytesIO(data), keep_default_na=False, dtype=str)
+
+
+@pytest.mark.parametrize("name, problem, settings", [
+    ("nsga2-small", NSGA, {"pop": 20, "gen": 6, "seed": 5}),
+    ("ga-small", GA, {"pop": 16, "gen": 6, "seed": 5}),
+])
+def test_fixed_seed_runs_write_the_files_of_before(tmp_path, name, problem, settings):
+    run = start_run(problem, settings, name=name, root=tmp_path)
+    for part in ("front", "evaluations"):
+        before = gzip.decompress((FIXTURES / f"{name}-{part}.csv.gz").read_bytes())
+        after = (run.folder / f"{part}.csv").read_bytes()
+        if after == before:
+            continue
+        # Not byte-identical: say where (the last bits of a float differ on another BLAS
+        # build; the designs, feasibility and reasons must not).
+        b, a = _table(before), _table(after)
+        assert list(a.columns) == list(b.columns) and len(a) == len(b), part
+        for c in b.columns:
+            if c in ("feasible", "reason", "generation"):
+                assert (a[c] == b[c]).all(), (part, c)
+            else:
+                x = pd.to_numeric(a[c], errors="coerce").to_numpy(float)
+                y = pd.to_numeric(b[c], errors="coerce").to_numpy(float)
+                np.testing.assert_allclose(x, y, rtol=1e-9, equal_nan=True, err_msg=f"{part}: {c}")
