@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from .decision import choose, nondominated, objective_matrix, tracker_for
+from .decision import choose, nondominated, objective_matrix, objective_signs, tracker_for
 from .design import assembled, design_vector
 from .dynamics.comfort import COMFORT_BANDS, WEIGHTINGS, comfort_band
 from .dynamics.metrics import metric_names, metric_unit
@@ -158,6 +158,7 @@ def convergence(evals, spec):
         The run's problem (objectives, maximised ones, hypervolume box).
     """
     objectives, maximize = list(spec.objectives), tuple(spec.maximize)
+    signs = objective_signs(objectives, maximize)
     tracker = tracker_for(spec)
     gen = evals["generation"].to_numpy()
     feas = feasible_mask(evals["feasible"])
@@ -172,13 +173,11 @@ def convergence(evals, spec):
         r = {"generation": int(g), "evaluated": int(this.sum()), "feasible_fraction": float(feas[this].mean()),
              "hypervolume": tracker(front, F, int(this.sum()), int(g))}
         if len(objectives) == 1:
-            sign = -1.0 if objectives[0] in maximize else 1.0
-            r["best"] = sign * float(front[:, 0].min()) if len(front) else np.nan
+            r["best"] = signs[0] * float(front[:, 0].min()) if len(front) else np.nan
         rows.append(r)
-    sign = np.array([-1.0 if o in maximize else 1.0 for o in objectives])
     box = tracker.box()
-    ref = None if box is None else dict(zip(objectives, sign * np.asarray(box["reference"])))
-    return Convergence(pd.DataFrame(rows), objectives, maximize, dict(zip(objectives, sign * tracker.ideal)),
+    ref = None if box is None else dict(zip(objectives, signs * np.asarray(box["reference"])))
+    return Convergence(pd.DataFrame(rows), objectives, maximize, dict(zip(objectives, signs * tracker.ideal)),
                        ref, None if box is None else box["generation"])
 
 

@@ -171,6 +171,7 @@ def run_front_benchmark(problem, points=20, out=print):
     t_ref = time.perf_counter() - t0
     ideal = F_ref.min(axis=0)
     reference = reference_point(ideal, F_ref.max(axis=0))
+    reference = np.where(reference > ideal, reference, ideal + 1.1)  # a one-point front: unit scale
     hv_ref = hypervolume(F_ref, ideal, reference)
 
     prob = SuspensionProblem(spec)

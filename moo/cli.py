@@ -85,10 +85,11 @@ def cmd_verify(args):
 def cmd_bench(args):
     import os
 
-    single = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    if any(os.environ.get(k) != v for k, v in single.items()):
+    from .parallel import SINGLE_THREAD_BLAS
+
+    if any(os.environ.get(k) != v for k, v in SINGLE_THREAD_BLAS.items()):
         # BLAS reads its thread count when numpy loads: restart pinned to one core.
-        os.environ.update(single)
+        os.environ.update(SINGLE_THREAD_BLAS)
         os.execv(sys.executable, [sys.executable, "-m", "moo.cli", *sys.argv[1:]])
     from .bench import run_benchmark, run_front_benchmark
 

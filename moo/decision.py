@@ -16,6 +16,11 @@ import numpy as np
 # ------------------------------------------------------------------ objectives
 
 
+def objective_signs(objectives, maximize=()):
+    """+1 for each minimised objective, −1 for each maximised one: F = sign · value."""
+    return np.array([-1.0 if o in maximize else 1.0 for o in objectives])
+
+
 def objective_matrix(table, objectives, maximize=()):
     """F (n, n_obj) in minimisation form: a maximised objective enters as −value (DESIGN §7).
 
@@ -28,7 +33,8 @@ def objective_matrix(table, objectives, maximize=()):
     maximize : collection of str
         The objectives that are maximised.
     """
-    cols = [np.asarray(table[o], dtype=float) * (-1.0 if o in maximize else 1.0) for o in objectives]
+    signs = objective_signs(objectives, maximize)
+    cols = [np.asarray(table[o], dtype=float) * sign for o, sign in zip(objectives, signs)]
     return np.column_stack(cols) if cols else np.empty((0, 0))
 
 
@@ -50,18 +56,20 @@ ENOUGH_FEASIBLE = 0.1    # share of the first generation's size that must be fea
 def hypervolume(F, ideal, reference):
     """Share of the box [ideal, reference] (minimisation form) dominated by the points F.
 
-    0 when no point dominates the reference point, 1 when a point sits at the ideal;
-    points are expected not to pass the ideal (the metrics are magnitudes ≥ 0, the
-    problem's ideal of a maximised objective its best conceivable value).
+    0 when no point dominates the reference point, 1 when a point sits at the ideal; a
+    point past the ideal (better than the problem's ideal) counts as at the ideal, so the
+    share never exceeds 1. The reference point must lie beyond the ideal in every objective.
     """
     from pymoo.indicators.hv import HV
 
-    F = np.atleast_2d(np.asarray(F, dtype=float))
     ideal, reference = np.asarray(ideal, float), np.asarray(reference, float)
+    if not np.all(reference > ideal):
+        raise ValueError(f"hypervolume box: reference point {reference.tolist()} does not lie beyond the "
+                         f"ideal {ideal.tolist()} in every objective")
+    F = np.asarray(F, dtype=float).reshape(-1, len(ideal))
     if not len(F):
         return 0.0
-    scale = reference - ideal
-    return float(HV(ref_point=np.ones(len(scale)))((F - ideal) / scale))
+    return float(HV(ref_point=np.ones(len(ideal)))((np.maximum(F, ideal) - ideal) / (reference - ideal)))
 
 
 def reference_point(ideal, nadir, stretch=REFERENCE_STRETCH):
@@ -134,7 +142,7 @@ class HypervolumeTracker:
 
 def tracker_for(spec):
     """The hypervolume tracker of a problem: its ideal and optional reference point."""
-    sign = np.array([-1.0 if o in spec.maximize else 1.0 for o in spec.objectives])
+    sign = objective_signs(spec.objectives, spec.maximize)
     ideal = sign * np.array([spec.hypervolume_ideal.get(o, 0.0) for o in spec.objectives])
     reference = None
     if spec.hypervolume_reference:
@@ -166,7 +174,7 @@ def knee_point(F):
 
 
 KNEE_WHY = {
-    1: "the design of least {0}",
+    1: "the design of {least} {0}",
     2: ("knee point of the front: with each objective scaled to [0, 1] between the front's best "
         "and worst values, the design farthest from the line joining the two extreme designs — "
         "the one where improving either objective further costs most in the other"),
@@ -174,9 +182,10 @@ KNEE_WHY = {
 }
 
 
-def knee_reason(objectives):
+def knee_reason(objectives, maximize=()):
     """Why the knee rule picks its design, in words, for this many objectives."""
-    return KNEE_WHY[min(len(objectives), 3)].format(*objectives)
+    least = "greatest" if objectives[0] in maximize else "least"
+    return KNEE_WHY[min(len(objectives), 3)].format(*objectives, least=least)
 
 
 def check_rule(rule):
@@ -199,7 +208,7 @@ def choose(front, objectives, rule="knee", maximize=()):
         return knee_point(F)
     m = re.fullmatch(r"best:(.+)", rule)
     if m and m.group(1) in front.columns:
-        sign = -1.0 if m.group(1) in maximize else 1.0
+        sign = objective_signs([m.group(1)], maximize)[0]
         return int((sign * front[m.group(1)].to_numpy(float)).argmin())
     raise ValueError(f"design rule {rule!r}: expected 'knee' or 'best:<metric>' with a metric of the front")
 

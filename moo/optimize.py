@@ -12,6 +12,7 @@ from pymoo.operators.crossover.sbx import SBX
 from pymoo.operators.mutation.pm import PM
 from pymoo.util.ref_dirs import get_reference_directions
 
+from .decision import objective_signs
 from .spec import SpecError
 
 
@@ -95,8 +96,9 @@ class MultiStartSLSQP:
                        options={"maxiter": self.maxiter, "ftol": 1e-9})
         f, _, feasible = evaluate(res.x)  # the start's result, as evaluated (and logged)
         x = p.to_physical(p.xl + np.clip(res.x, 0, 1) * span)[0]
+        value = objective_signs(p.objective_names, p.maximize)[0] * f  # F is −value when maximised
         self.results.append({"design": dict(zip(p.var_names, map(float, x))),
-                             p.objective_names[0]: float(f), "feasible": feasible,
+                             p.objective_names[0]: float(value), "feasible": feasible,
                              "success": bool(res.success), "message": str(res.message),
                              "iterations": int(res.nit)})
         self.n_gen += 1

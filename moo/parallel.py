@@ -13,6 +13,16 @@ import numpy as np
 from .evaluation import Evaluated, evaluate_arrays
 
 
+# One BLAS thread per process: the evaluator's matrices are small (20 × 20), its speed is in
+# batching, and the parallelism is across processes. Read by BLAS when numpy loads.
+SINGLE_THREAD_BLAS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def single_thread_env(env=None):
+    """``env`` (default: this process's environment) with BLAS pinned to one thread."""
+    return {**(os.environ if env is None else env), **SINGLE_THREAD_BLAS}
+
+
 class BackendError(RuntimeError):
     """A parallel backend that cannot be used (bad worker count, unreachable scheduler)."""
 
@@ -54,9 +64,8 @@ class JoblibBackend:
             raise BackendError(f"--workers: expected a whole number ≥ 1, got {workers!r}")
         self.workers, self.dask_address = workers, dask
         self.client = self.cluster = None
-        # One BLAS thread per worker: the parallelism is across chunks.
-        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-            os.environ.setdefault(var, "1")
+        for var, value in SINGLE_THREAD_BLAS.items():  # inherited by the worker processes
+            os.environ.setdefault(var, value)
         if dask is not None:
             self._connect(dask)
         self.name = f"dask ({dask})" if dask else f"joblib loky × {workers}"

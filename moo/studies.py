@@ -22,8 +22,7 @@ import pandas as pd
 from .decision import check_rule, choose, margins
 from .dynamics.metrics import metric_names
 from .evaluation import as_spec, evaluate
-from .runs import RunError, RunStatus, RunStore, enqueue, resume_run, start_run
-from .runs.store import progress_record
+from .runs import RunError, RunStatus, RunStore, enqueue, progress_record, resume_run, start_run
 
 
 MAX_VALUES = 1000  # values of one swept parameter

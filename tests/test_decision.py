@@ -10,8 +10,8 @@ import pandas as pd
 import pytest
 
 import moo
-from moo.decision import (HypervolumeTracker, check_rule, choose, hypervolume, knee_point, margins,
-                          nondominated, objective_matrix, tracker_for)
+from moo.decision import (HypervolumeTracker, check_rule, choose, hypervolume, knee_point, knee_reason,
+                          margins, nondominated, objective_matrix, tracker_for)
 from moo.runs import start_run
 from moo.spec import SpecError
 from run_checks import NSGA, ROOT, nondominated_mask, read_csv
@@ -38,6 +38,11 @@ def test_hypervolume_is_a_share_of_the_box():
     assert hypervolume(F[:0], [0, 0], [2, 2]) == 0.0
     assert hypervolume([[3.0, 0.1]], [0, 0], [2, 2]) == 0.0  # beyond the reference point
     assert hypervolume([[0.0, 0.0]], [0, 0], [2, 2]) == pytest.approx(1.0)
+    # a point past the ideal counts as at the ideal: (−0.5, 0.5) in [0, 1]² dominates half
+    assert hypervolume([[-0.5, 0.5]], [0, 0], [1, 1]) == pytest.approx(0.5)
+    assert hypervolume([], [0, 0], [1, 1]) == 0.0
+    with pytest.raises(ValueError, match="does not lie beyond the ideal"):
+        hypervolume(F, [0, 0], [2, 0])
 
 
 def test_tracker_waits_for_enough_feasible_designs_then_keeps_its_box():
@@ -78,6 +83,12 @@ def test_objective_signs_and_choice_rules():
         check_rule("middle")
     with pytest.raises(ValueError, match="metric of the front"):
         choose(front, ["aw_max", "tau"], "best:nothing")
+
+
+def test_the_knee_reason_says_least_or_greatest():
+    assert knee_reason(["aw_max"]) == "the design of least aw_max"
+    assert knee_reason(["life"], {"life"}) == "the design of greatest life"
+    assert "farthest from the line" in knee_reason(["aw_max", "tau"])
 
 
 def test_margins_are_limit_minus_value():

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..analysis import comfort_band, metric_names, metric_unit
-from ..decision import choose, knee_reason
+from ..decision import choose, knee_reason, objective_signs
 from ..units import display_unit, format_value, shown
 
 
@@ -32,7 +32,7 @@ def chosen_json(spec, front):
     if k is None:
         return None
     row = front.iloc[k]
-    out = {"index": k, "rule": "knee", "why": knee_reason(objs),
+    out = {"index": k, "rule": "knee", "why": knee_reason(objs, spec.maximize),
            "design": {v.name: float(row[v.name]) for v in spec.variables},
            "objectives": {o: float(row[o]) for o in objs},
            "constraints": {c.metric: float(row[c.metric]) for c in spec.constraints}}
@@ -90,7 +90,7 @@ def runs_table(manifests):
         p = m.get("progress", {})
         lines.append(f"{m['id']:48s} {m['status']:11s} {m['algorithm']['name']:9s} {p.get('generation', 0):5d} "
                      f"{p.get('evaluations', 0):7d} {p.get('feasible', 0):8d} "
-                     f"{hypervolume_text(p.get('hypervolume', 0)):>8s}  "
+                     f"{manifest_hypervolume(m):>8s}  "
                      f"{m['created']}")
     return "\n".join(lines)
 
@@ -100,11 +100,19 @@ def hypervolume_text(share):
     return f"{100 * share:.2f} %"
 
 
+def manifest_hypervolume(m):
+    """The hypervolume of a run's manifest as printed; '-' for runs of a railmoo before the
+    hypervolume box (their number is on another scale)."""
+    if "hypervolume_box" not in m:
+        return "-"
+    return hypervolume_text(m.get("progress", {}).get("hypervolume", 0.0))
+
+
 def box_words(objectives, maximize, box):
     """'the box from (0 m/s², 0 MPa) to (0.9376 m/s², 463.3 MPa), fixed at generation 1'."""
     def point(values):
-        return "(" + ", ".join(format_value(o, -v if o in maximize else v)
-                               for o, v in zip(objectives, values)) + ")"
+        natural = objective_signs(objectives, maximize) * np.asarray(values, dtype=float)
+        return "(" + ", ".join(format_value(o, v) for o, v in zip(objectives, natural)) + ")"
 
     when = (f"fixed at generation {box['generation']}" if box.get("generation")
             else "fixed by the problem file")
@@ -149,7 +157,7 @@ def _run_header(m):
            f"problem   {m['problem']}  hash {m['problem_hash'][:12]}",
            f"algorithm {a['name']}  pop {a['pop']}  gen {a['gen']}  seed {a['seed']}  backend {m['backend']}",
            f"progress  generation {p['generation']}, {p['evaluations']} evaluations, {p['feasible']} feasible, "
-           f"hypervolume {hypervolume_text(p['hypervolume'])}, {p['elapsed']:.1f} s"]
+           f"hypervolume {manifest_hypervolume(m)}, {p['elapsed']:.1f} s"]
     if m.get("hypervolume_box"):
         box = box_words(m["objectives"], m.get("maximize", ()), m["hypervolume_box"])
         out.append(f"          (the share of {box})")

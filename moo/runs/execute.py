@@ -1,8 +1,9 @@
 """Executing runs: start, resume, and the generation loop with its bookkeeping.
 
-After every generation the loop appends the generation's designs to the evaluation log,
-updates the archive (feasible non-dominated set, least-infeasible design, hypervolume),
-writes the progress line and the checkpoint, then the manifest — in that order, so a
+After every generation the loop updates the archive (feasible non-dominated set,
+least-infeasible design, hypervolume), appends the generation's designs to the evaluation
+log, refreshes ``front.csv`` (at most once a second, and after the last generation),
+then writes the progress line, the checkpoint and the manifest — in that order, so a
 kill at any moment loses at most the generation in flight (:mod:`moo.runs.store`).
 """
 

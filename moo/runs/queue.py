@@ -16,7 +16,7 @@ import os
 import time
 from pathlib import Path
 
-from .store import Run, RunError, RunStatus, _now, flock, write_atomic
+from .store import RESUMABLE, Run, RunError, RunStatus, flock, utc_now, write_atomic
 
 QUEUE_LIMIT = 1000
 
@@ -122,7 +122,7 @@ def claim_next(store):
                     continue  # a marker left by a kill between two writes
             except (RunError, json.JSONDecodeError):
                 continue
-            run.update(status=RunStatus.RUNNING, pid=os.getpid(), started=_now())
+            run.update(status=RunStatus.RUNNING, pid=os.getpid(), started=utc_now())
             beat(run)
             return run
     return None
@@ -172,7 +172,7 @@ def requeue_job(store, run_id):
         m = run.manifest()
         if m.get("kind", "run") not in ("run", "sweep"):
             raise JobStateError(f"{run_id!r} is a {m['kind']} study; only runs and sweeps are resumed")
-        if not RunStatus(m["status"]).is_resumable():
+        if m["status"] not in RESUMABLE:
             raise JobStateError(f"run {run_id!r} is {m['status']}; only cancelled, interrupted or failed "
                                 f"runs can be resumed")
         _check_room(store)
@@ -221,8 +221,6 @@ def recover_jobs(store, is_worker, full=False):
             if status != RunStatus.RUNNING:
                 end_job(run)
     return out
-
-
 
 
 # ------------------------------------------------------------------ heartbeats

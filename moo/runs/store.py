@@ -58,11 +58,16 @@ class RunStatus(enum.StrEnum):
 
     def is_finished(self):
         """No process will change it again unless asked to (completed, failed, cancelled)."""
-        return self in (RunStatus.COMPLETED, RunStatus.FAILED, RunStatus.CANCELLED)
+        return self in FINISHED
 
     def is_resumable(self):
         """A resume (or a re-queue) can continue it from its checkpoint."""
-        return self in (RunStatus.FAILED, RunStatus.INTERRUPTED, RunStatus.CANCELLED)
+        return self in RESUMABLE
+
+
+# As sets, so that a manifest's plain string (even one no status knows) can be tested.
+FINISHED = frozenset({RunStatus.COMPLETED, RunStatus.FAILED, RunStatus.CANCELLED})
+RESUMABLE = frozenset({RunStatus.FAILED, RunStatus.INTERRUPTED, RunStatus.CANCELLED})
 
 
 class RunError(RuntimeError):
@@ -125,7 +130,7 @@ def _fsync_dir(folder):
         os.close(fd)
 
 
-def _now():
+def utc_now():
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
 
@@ -154,7 +159,7 @@ def progress_record(generation=0, evaluations=0, feasible=0, hypervolume=0.0, el
 
 def new_manifest(run_id, kind, status, **fields):
     """The manifest of a new run, sweep or study: the one place its common fields are set."""
-    m = {"id": run_id, "kind": kind, "status": RunStatus(status), "created": _now(), "updated": _now(),
+    m = {"id": run_id, "kind": kind, "status": RunStatus(status), "created": utc_now(), "updated": utc_now(),
          "pid": os.getpid(), "versions": _versions(), **fields}
     if m.get("job") is None:
         m.pop("job", None)
@@ -181,7 +186,7 @@ class Run:
 
     def update(self, **fields):
         m = self.manifest()
-        m.update(fields, updated=_now())
+        m.update(fields, updated=utc_now())
         write_atomic(self.manifest_path, json.dumps(m, indent=2, default=_json_default))
         return m
 
@@ -338,7 +343,7 @@ class Run:
 
     # -- cancel requests (written by the queue, read by the generation loop)
     def request_cancel(self):
-        write_atomic(self.folder / "cancel", _now())
+        write_atomic(self.folder / "cancel", utc_now())
 
     def cancel_requested(self):
         return (self.folder / "cancel").exists()

@@ -7,7 +7,6 @@ measured per request, client side.
 from __future__ import annotations
 
 import concurrent.futures as cf
-import os
 import socket
 import subprocess
 import sys
@@ -15,6 +14,8 @@ import tempfile
 import time
 
 import numpy as np
+
+from ..parallel import single_thread_env
 
 
 def measure(url, paths, clients=20, requests=2000, headers=None):
@@ -71,7 +72,7 @@ def service_benchmark(clients=20, requests=2000, problem="younesian2009.toml", p
         runs_dir = tmp.name
     port = _free_port()
     url = f"http://127.0.0.1:{port}"
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    env = single_thread_env()
     log = tempfile.TemporaryFile()  # the server's output, shown if it fails
     server = subprocess.Popen([sys.executable, "-m", "moo.cli", "serve", "--port", str(port), "--workers", "1",
                                "--runs-dir", str(runs_dir)], env=env, stdout=log, stderr=log)

@@ -14,6 +14,7 @@ import subprocess
 import sys
 import threading
 
+from ..parallel import single_thread_env
 from ..runs import RunStore, heartbeats, recover_jobs
 from .worker import MODULE, worker_alive
 
@@ -54,8 +55,7 @@ class WorkerPool:
                "--parent", str(os.getpid())]
         if self.dask:
             cmd += ["--dask", self.dask]
-        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-        return subprocess.Popen(cmd, env=env, preexec_fn=_die_with_parent)
+        return subprocess.Popen(cmd, env=single_thread_env(), preexec_fn=_die_with_parent)
 
     def start(self):
         """Re-queue the jobs a previous server left, then start the workers."""

@@ -17,7 +17,7 @@ from fastapi.responses import Response
 
 from ..dynamics.metrics import metric_unit
 from ..reports.text import chosen_json, finite_json
-from ..runs import Run, RunStatus, csv_text, progress_fraction
+from ..runs import FINISHED, Run, csv_text, progress_fraction
 
 
 def json_response(obj):
@@ -37,7 +37,8 @@ def problem_json(spec, path):
                       "track": spec.operating.spectrum().label},
         "variables": [{"name": v.name, "path": v.path, "lower": v.lower, "upper": v.upper, "unit": v.unit,
                        "log": v.log} for v in spec.variables],
-        "objectives": [{"metric": o, "unit": metric_unit(o)} for o in spec.objectives],
+        "objectives": [{"metric": o, "unit": metric_unit(o),
+                        "sense": "maximize" if o in spec.maximize else "minimize"} for o in spec.objectives],
         "constraints": [{"metric": c.metric, "max": c.max, "min": c.min, "unit": metric_unit(c.metric)}
                         for c in spec.constraints],
         "algorithm": {k: v for k, v in vars(spec.algorithm).items() if v is not None},
@@ -113,7 +114,7 @@ class Fronts:
         units = {v.name: v.unit for v in spec.variables} | {c: metric_unit(c) for c in front.columns
                                                             if c not in spec.var_names}
         text = json.dumps(finite_json({
-            "objectives": list(spec.objectives), "variables": spec.var_names,
+            "objectives": list(spec.objectives), "maximize": list(spec.maximize), "variables": spec.var_names,
             "constraints": [{"metric": c.metric, "max": c.max, "min": c.min} for c in spec.constraints],
             "columns": list(front.columns), "units": units, "size": len(front), "data": _columns(front),
             "chosen": chosen_json(spec, front) if len(front) else None}), allow_nan=False)
@@ -151,7 +152,7 @@ async def events(run, request, after, period=0.2, keepalive=15.0):
             data = {"status": status, "progress": progress_json(m), "error": m.get("error")}
             yield f"event: status\ndata: {json.dumps(finite_json(data))}\n\n"
             quiet = 0.0
-        if RunStatus(status).is_finished() or await request.is_disconnected():
+        if status in FINISHED or await request.is_disconnected():
             return
         await asyncio.sleep(period)
         quiet += period

@@ -65,6 +65,7 @@ def test_problems_lists_the_problem_files_with_bounds_units_objectives_constrain
         assert [c["max"] for c in p["constraints"]] == [c.get("max") for c in doc.get("constraints", [])]
     units = {o["metric"]: o["unit"] for o in listed[NSGA]["objectives"]}
     assert units == {"aw_max": "m/s²", "tau_rms_total_max": "Pa"}
+    assert {o["sense"] for o in listed[NSGA]["objectives"]} == {"minimize"}  # the file has no maximize
     assert listed[NSGA]["constraints"][0] == {"metric": "tau_peak_max", "max": 500e6, "min": None, "unit": "Pa"}
 
 

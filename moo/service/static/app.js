@@ -90,7 +90,9 @@ function fillDefaults() {
   const vars = p.variables.map((v) => `${v.name} ∈ [${short(v.lower)}, ${short(v.upper)}] ${v.unit}`).join(", ");
   const cons = p.constraints.map((c) => [c.min != null ? `${c.metric} ≥ ${short(c.min)} ${c.unit}` : "",
     c.max != null ? `${c.metric} ≤ ${short(c.max)} ${c.unit}` : ""].filter(Boolean).join(", ")).join(", ");
-  $("#problem-info").textContent = `${p.description} — minimize ${p.objectives.map((o) => o.metric).join(", ")}` +
+  const goal = ["minimize", "maximize"].map((sense) => [sense, p.objectives.filter((o) => o.sense === sense)])
+    .filter(([, os]) => os.length).map(([sense, os]) => `${sense} ${os.map((o) => o.metric).join(", ")}`).join("; ");
+  $("#problem-info").textContent = `${p.description} — ${goal}` +
     ` over ${vars}${cons ? "; subject to " + cons : ""}.`;
 }
 
