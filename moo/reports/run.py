@@ -400,12 +400,12 @@ def _convergence_left(ax, conv):
         ax.set_ylabel("best feasible " + metric_label(o, long=False))
         ax.set_title(f"Best feasible {o} so far")
         return f"the best feasible {o} among everything evaluated so far"
-    ax.plot(g, t["hypervolume"], "-o", ms=4, label="hypervolume of the feasible non-dominated set")
+    ax.plot(g, 100 * t["hypervolume"], "-o", ms=4, label="hypervolume of the feasible non-dominated set")
     if conv.fixed_at:
         ax.axvline(conv.fixed_at, color="#888", ls=":", lw=1.2,
                    label=f"reference point fixed at generation {conv.fixed_at}")
     ax.set_ylim(bottom=0)
-    ax.set_ylabel("hypervolume: share of the box [ideal, reference] [-]")
+    ax.set_ylabel("hypervolume: share of the box [ideal, reference] [%]")
     ax.set_title("Hypervolume per generation")
     ax.legend(fontsize=8, loc="lower right")
     return "the hypervolume, " + box_text(conv)

@@ -99,7 +99,7 @@ def _state(pid):
 def test_polite_stop_interrupts_and_the_next_start_resumes(server_factory, tmp_path):
     runs_dir = tmp_path / "runs"
     server = server_factory(runs_dir, workers=1).start()
-    s = {"pop": 30, "gen": 400, "seed": 13}  # long enough to outlast the 3 s of a polite stop
+    s = {"pop": 30, "gen": 160, "seed": 13}  # ~15 s here: outlasts generation 3 and the 3 s of a polite stop
     server.post("/api/runs", json={"problem": NSGA, "name": "alpha", **s})
     server.wait_for(lambda: generation(server, "alpha") >= 3, what="generation 3")
     listener = threading.Thread(target=_listen, args=(server.url + "/api/runs/alpha/events",), daemon=True)
