@@ -150,7 +150,7 @@ def cmd_resume(args):
         return 0
 
     run = resume_run(args.id, workers=args.workers, dask=args.dask, root=args.runs_dir,
-                     on_progress=_progress_line)
+                     on_progress=_progress_line, force=args.force)
     if sys.stderr.isatty():
         sys.stderr.write("\n")
     m = run.manifest()
@@ -196,12 +196,12 @@ def cmd_export(args):
 
 
 def cmd_sweep(args):
-    from .studies import parse_values, sweep
+    from .studies import parse_values, sweep, track_classes
 
     try:
         speeds = parse_values(args.speed, "speed") if args.speed else None
         ecc = parse_values(args.eccentricity, "eccentricity") if args.eccentricity else None
-        classes = [int(c) for c in parse_values(args.track_class, "track-class")] if args.track_class else None
+        classes = track_classes(parse_values(args.track_class, "track-class")) if args.track_class else None
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     overrides = {"name": args.algorithm, "pop": args.pop, "gen": args.gen, "seed": args.seed}
@@ -314,6 +314,8 @@ def build_parser():
 
     rs = sub.add_parser("resume", help="continue an interrupted or killed run from its checkpoint")
     rs.add_argument("id")
+    rs.add_argument("--force", action="store_true",
+                    help="resume even with other package versions than the run started with")
     _run_args(rs)
     rs.set_defaults(func=cmd_resume)
 

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import datetime as _dt
 import itertools
+import math
+import numbers
 import os
 import re
 from dataclasses import dataclass, field
@@ -29,26 +31,82 @@ MAX_VALUES = 1000  # values of one swept parameter
 
 
 def parse_values(text, name):
-    """'15:55:5' (start:stop:step, stop included) or '2,4,6' → list of floats."""
+    """'15:55:5' (start:stop:step, stop included) or '2,4,6' → list of floats, each finite
+    (track classes: :func:`track_classes` of it)."""
     text = str(text).strip()
+    expected = ValueError(f"--{name} {text!r}: expected start:stop:step (stop ≥ start, step > 0, at most "
+                          f"{MAX_VALUES} values) or a comma-separated list of numbers")
     try:
         if ":" in text:
             parts = [float(p) for p in text.split(":")]
-            if len(parts) != 3 or parts[2] <= 0 or parts[1] < parts[0]:
-                raise ValueError
-            start, stop, step = parts
-            n = int(np.floor((stop - start) / step + 1e-9)) + 1
-            if n > MAX_VALUES:
-                raise ValueError
-            return [round(start + i * step, 10) for i in range(n)]
-        return [float(p) for p in text.split(",") if p.strip()]
+        else:
+            parts = [float(p) for p in text.split(",") if p.strip()]
     except ValueError:
-        raise ValueError(f"--{name} {text!r}: expected start:stop:step (stop ≥ start, step > 0, at most "
-                         f"{MAX_VALUES} values) or a comma-separated list of numbers") from None
+        raise expected from None
+    for p in parts:
+        if not math.isfinite(p):
+            raise ValueError(f"--{name} {text!r}: {p:g} is not a finite number")
+    if ":" in text:
+        if len(parts) != 3 or parts[2] <= 0 or parts[1] < parts[0]:
+            raise expected
+        start, stop, step = parts
+        span = (stop - start) / step + 1e-9
+        if not span < MAX_VALUES:  # also an infinite span (a step of 1e-308)
+            raise expected
+        parts = [round(start + i * step, 10) for i in range(int(np.floor(span)) + 1)]
+    return parts
+
+
+def _shown(value):
+    """A value as its run-id tag shows it: ``:g`` where that is exact, else repr."""
+    text = f"{value:g}"
+    return text if float(text) == value else repr(float(value))
+
+
+def _listed(values, most=8):
+    shown = [_shown(v) for v in values[:most]]
+    return ",".join(shown + (["…"] if len(values) > most else []))
+
+
+def _finite_numbers(values, name):
+    """``values`` as a list, each a finite real number (not a bool); ValueError naming the option."""
+    values = list(values)
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, numbers.Real):
+            raise ValueError(f"--{name} {_listed(values)}: {v!r} is not a number")
+        if not math.isfinite(v):
+            raise ValueError(f"--{name} {_listed(values)}: {v!r} is not a finite number")
+    return values
+
+
+def track_classes(values, name="track-class"):
+    """Track classes as ints: each a finite whole number (4 or 4.0; not 4.9, NaN or True)."""
+    values = _finite_numbers(values, name)
+    for v in values:
+        if v != int(v):
+            raise ValueError(f"--{name} {_listed(values)}: {v!r} is not an integer track class")
+    return [int(v) for v in values]
+
+
+def swept_values(values, name):
+    """The values of one swept parameter, checked: finite numbers (whole numbers for
+    ``track-class``), none given twice. Returns floats (ints for the track class)."""
+    if name == "track-class":
+        values = track_classes(values, name)
+    else:
+        values = [float(v) for v in _finite_numbers(values, name)]
+    seen = set()
+    for v in values:
+        if v in seen:
+            raise ValueError(f"--{name} {_listed(values)}: {_shown(v)} is given twice")
+        seen.add(v)
+    return values
 
 
 def _tag(value):
-    return f"{value:g}".replace("-", "m").replace(".", "p")
+    """A value in a run id: ``:g`` (the ids sweeps always had) where that is exact, else
+    repr (exact), so two values never share a tag."""
+    return _shown(value).replace("-", "m").replace(".", "p")
 
 
 @dataclass(frozen=True)
@@ -99,6 +157,12 @@ def plan_sweep(problem, speeds, eccentricities, track_classes, algorithm=None, r
     spec.algorithm.overridden(algorithm).validated()
     stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%d-%H%M%S")
     base = name or f"sweep-{spec.name}-{stamp}"
+    ids = {}
+    for c in conditions:  # distinct values have distinct tags (_tag); checked all the same
+        other = ids.setdefault(c.run_id(base), c)
+        if other is not c:
+            raise ValueError(f"conditions {other.operating()} and {c.operating()} would share the run id "
+                             f"{c.run_id(base)!r}")
     longest = max(len(c.run_id(base + "-99")) for c in conditions)
     if longest > 128:
         raise ValueError(f"sweep id {base!r} is too long: condition run ids would reach {longest} "
@@ -119,10 +183,10 @@ def _conditions(spec, speeds, eccentricities, track_classes):
     if track_classes and op.track_preset is not None:
         raise ValueError(f"--track-class: {spec.file} uses the track preset "
                          f"{op.track_preset!r}, which has no classes to sweep")
-    classes = [int(c) for c in track_classes] if track_classes else [op.track_class]
+    classes = swept_values(track_classes, "track-class") if track_classes else [op.track_class]
     conditions = [Condition(*c) for c in itertools.product(
-        [float(v) for v in (speeds or [op.speed])],
-        [float(e) for e in (eccentricities or [op.eccentricity])], classes)]
+        swept_values(speeds, "speed") if speeds else [op.speed],
+        swept_values(eccentricities, "eccentricity") if eccentricities else [op.eccentricity], classes)]
     for c in conditions:  # every condition valid before anything runs
         spec.with_operating(c.speed, c.eccentricity, c.track_class)
     return conditions

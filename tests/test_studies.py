@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from moo.runs import RunError, RunStore, start_run
-from moo.studies import deviation, parse_values, sweep
+from moo.studies import deviation, parse_values, sweep, track_classes
 
 
 def test_parse_values():
@@ -113,3 +113,63 @@ def test_killed_sweep_resumes_keeping_finished_conditions(tmp_path):
     a = pd.read_csv(killed / "sw" / "sweep.csv")
     b = pd.read_csv(clean / "sw" / "sweep.csv")
     pd.testing.assert_frame_equal(a, b)
+
+
+# ------------------------------------------------------------------ issue 10, items 7 and 8
+
+def test_close_values_get_a_run_each_and_round_values_keep_their_ids(tmp_path):
+    from moo.studies import Condition
+
+    assert Condition(20.0, 2.0, 4).run_id("s") == "s.v20-e2-c4"  # ids of existing sweeps are kept
+    assert Condition(0.5, -1e-05, None).run_id("s") == "s.v0p5-em1em05"
+    sw = sweep("problems/younesian2009-ga.toml", [20.000001, 20.000002], None, None,
+               algorithm={"pop": 8, "gen": 1, "seed": 1}, root=tmp_path)
+    table = sw.table("sweep.csv")
+    assert len(table) == 2 and table["run"].nunique() == 2, table["run"].tolist()
+    for _, row in table.iterrows():
+        assert RunStore(tmp_path).open(row["run"]).spec().operating.speed == row["speed"]
+    assert sorted(table["speed"]) == [20.000001, 20.000002]
+
+
+def test_plan_sweep_refuses_repeated_values_and_colliding_run_ids(tmp_path, monkeypatch):
+    import moo.studies as studies
+
+    problem = "problems/younesian2009-ga.toml"
+    for args, message in (
+        (([20, 20], None, None), "--speed 20,20: 20 is given twice"),
+        (([20], [2, 3, 2.0], None), "--eccentricity 2,3,2: 2 is given twice"),
+        ((None, None, [4, 5, 4]), "--track-class 4,5,4: 4 is given twice"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            studies.plan_sweep(problem, *args, root=tmp_path / "runs")
+    # Run ids that coincide (here with the old 6-digit tags) are refused too.
+    monkeypatch.setattr(studies, "_tag", lambda v: f"{v:g}".replace("-", "m").replace(".", "p"))
+    with pytest.raises(ValueError, match="run id"):
+        studies.plan_sweep(problem, [20.000001, 20.000002], None, None, root=tmp_path / "runs")
+    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())  # no folder made
+
+
+def test_swept_values_are_finite_and_track_classes_whole(tmp_path, capsys):
+    from moo.cli import main
+    from moo.studies import plan_sweep
+
+    assert track_classes(parse_values("4,5", "track-class")) == [4, 5]
+    assert track_classes(parse_values("4:6:1", "track-class")) == [4, 5, 6]
+    for text, name, message in (("4.9", "track-class", "4.9 is not an integer"),
+                                ("4.5,5", "track-class", "4.5 is not an integer"),
+                                ("nan", "track-class", "not a finite number"),
+                                ("15:nan:5", "speed", "not a finite number"),
+                                ("15:inf:5", "speed", "not a finite number"),
+                                ("0,-inf", "eccentricity", "not a finite number"),
+                                ("0:1e308:1e-308", "speed", "expected")):
+        with pytest.raises(ValueError, match=message):
+            values = parse_values(text, name)
+            if name == "track-class":
+                track_classes(values)
+    with pytest.raises(ValueError, match="4.9 is not an integer"):
+        plan_sweep("problems/younesian2009-ga.toml", None, None, [4.9], root=tmp_path / "runs")
+    code = main(["sweep", "problems/younesian2009-ga.toml", "--track-class", "4.9", "--pop", "8", "--gen", "1",
+                 "--runs-dir", str(tmp_path / "cli")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("error: --track-class 4.9: 4.9 is not an integer track class"), err
+    assert not (tmp_path / "cli").exists() or not any((tmp_path / "cli").iterdir())

@@ -9,6 +9,7 @@ kill at any moment loses at most the generation in flight (:mod:`moo.runs.store`
 
 from __future__ import annotations
 
+import hashlib
 import os
 import signal
 import threading
@@ -25,7 +26,8 @@ from ..parallel import SerialBackend, make_backend
 from ..problem import SuspensionProblem
 from ..spec import AlgorithmSettings
 from .queue import enqueue
-from .store import RunError, RunStatus, RunStore, process_alive, progress_record, remove_temporaries
+from .store import (RunError, RunStatus, RunStore, process_alive, progress_record, remove_temporaries,
+                    versions_differ)
 
 
 class _State:
@@ -167,13 +169,16 @@ def start_run(problem, algorithm=None, workers=None, dask=None, name=None, root=
 
 
 def resume_run(run_id, workers=None, dask=None, root=None, on_progress=None, should_stop=lambda: False,
-               stopped=RunStatus.INTERRUPTED):
+               stopped=RunStatus.INTERRUPTED, force=False):
     """Continue an interrupted, failed or killed run from its last checkpoint.
 
     The algorithm's random generator is restored from the checkpoint, so the run ends
     with exactly the result an uninterrupted run would have reached. A queued job starts
     here too (it has no checkpoint yet). ``stopped`` is the status when ``should_stop``
-    ends the run early.
+    ends the run early. A run that cannot be continued faithfully — its problem.toml
+    changed, its log shorter than its checkpoint, a corrupt checkpoint, or (unless
+    ``force``) other package versions than it started with — is refused with a RunError
+    and marked failed with the reason.
     """
     run = RunStore(root).open(run_id)
     m = run.manifest()
@@ -184,33 +189,55 @@ def resume_run(run_id, workers=None, dask=None, root=None, on_progress=None, sho
     backend = make_backend(workers, dask)
     try:
         with run.locked():
-            return _resume_locked(run, m, backend, on_progress, should_stop, stopped)
+            return _resume_locked(run, m, backend, on_progress, should_stop, stopped, force)
     finally:
         backend.close()
 
 
-def _resume_locked(run, m, backend, on_progress, should_stop, stopped):
+def _resume_locked(run, m, backend, on_progress, should_stop, stopped, force):
     remove_temporaries(run.folder)
-    spec = run.spec()
-    settings = AlgorithmSettings(**m["algorithm"])
-    checkpoint = run.load_checkpoint()
-    if checkpoint is None:  # killed before its first generation completed
-        run.cut_log(_header_length(run))
-        prob = SuspensionProblem(spec, backend)
-        algo, state = optimize.build(settings, prob), _State(spec)
-    else:
-        algo, state = checkpoint["algorithm"], checkpoint["state"]
-        prob = algo.problem
-        prob.backend = backend
-        run.cut_log(state.log_length)
+    try:
+        _check_unchanged(run, m, force)
+        spec = run.spec()
+        checkpoint = run.load_checkpoint()
+        if checkpoint is None:  # killed before its first generation completed
+            run.cut_log(_header_length(run))
+            prob = SuspensionProblem(spec, backend)
+            algo, state = optimize.build(AlgorithmSettings(**m["algorithm"]), prob), _State(spec)
+        else:
+            algo, state = checkpoint["algorithm"], checkpoint["state"]
+            prob = algo.problem
+            prob.backend = backend
+            run.cut_log(state.log_length)
+    except RunError as exc:
+        run.update(status=RunStatus.FAILED, error=str(exc))
+        raise
     run.cut_progress(state.generation)
     run.update(status=RunStatus.RUNNING, pid=os.getpid(), error=None, backend=backend.name)
     return _drive(run, algo, prob, state, on_progress, should_stop, stopped)
 
 
+def _check_unchanged(run, m, force):
+    """Refuse to resume a run whose problem file changed, or (unless ``force``) whose
+    packages are not the versions it started with."""
+    text = (run.folder / "problem.toml").read_bytes()
+    if hashlib.sha256(text).hexdigest() != m.get("problem_hash"):
+        raise RunError(f"run {run.id!r}: problem.toml changed since the run started (its hash is not the "
+                       f"manifest's problem_hash); its checkpoint holds the old problem, so it cannot be "
+                       f"resumed: start a new run of the changed problem")
+    differ = versions_differ(m.get("versions") or {})
+    if differ and not force:
+        what = ", ".join(f"{k} {then} → {now}" for k, (then, now) in differ.items())
+        raise RunError(f"run {run.id!r} was started with other package versions ({what}); the resumed "
+                       f"run may not reproduce the uninterrupted one: resume with --force to go on anyway")
+
+
 def _header_length(run):
-    with open(run.folder / "evaluations.csv", "rb") as fh:
-        return len(fh.readline())
+    try:
+        with open(run.folder / "evaluations.csv", "rb") as fh:
+            return len(fh.readline())
+    except FileNotFoundError:
+        raise RunError(f"run {run.id!r}: evaluations.csv is missing; the run cannot be resumed") from None
 
 
 def _drive(run, algo, prob, state, on_progress, should_stop, stopped=RunStatus.INTERRUPTED):

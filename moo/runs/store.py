@@ -151,6 +151,12 @@ def _toml(doc):
     return tomli_w.dumps(doc)
 
 
+def versions_differ(stored):
+    """The packages whose version differs from the ``versions`` of a manifest: {name: (then, now)}."""
+    now = _versions()
+    return {k: (stored.get(k), v) for k, v in now.items() if stored.get(k) != v}
+
+
 def progress_record(generation=0, evaluations=0, feasible=0, hypervolume=0.0, elapsed=0.0, **extra):
     """The ``progress`` record of a manifest (and of each line of ``progress.jsonl``)."""
     return {"generation": generation, "evaluations": evaluations, "feasible": feasible,
@@ -215,7 +221,15 @@ class Run:
             return fh.tell()
 
     def cut_log(self, length):
-        with open(self.folder / "evaluations.csv", "r+b") as fh:
+        """Cut evaluations.csv back to ``length`` bytes (the generations a checkpoint has);
+        a log shorter than that was damaged and is refused, never padded."""
+        path = self.folder / "evaluations.csv"
+        size = path.stat().st_size if path.exists() else None
+        if size is None or size < length:
+            found = "missing" if size is None else f"{size} bytes"
+            raise RunError(f"run {self.id!r}: {path.name} is {found}, shorter than the {length} bytes its "
+                           f"checkpoint records (the log was cut or replaced); the run cannot be resumed")
+        with open(path, "r+b") as fh:
             fh.truncate(length)
             fh.flush()
             os.fsync(fh.fileno())
@@ -279,6 +293,9 @@ class Run:
             except (AttributeError, ImportError) as exc:  # classes that moved or changed since
                 raise RunError(f"run {self.id!r}: its checkpoint was written by another version of "
                                f"railmoo ({exc}); it cannot be resumed, start the run again") from None
+            except (pickle.UnpicklingError, EOFError, ValueError, TypeError, IndexError) as exc:
+                raise RunError(f"run {self.id!r}: {path.name} is corrupt ({type(exc).__name__}: {exc}); "
+                               f"it cannot be resumed, start the run again") from None
 
     def write_front(self, df):
         write_atomic(self.folder / "front.csv", csv_text(df))
@@ -323,7 +340,9 @@ class Run:
 
     def progress_lines(self, offset=0):
         """(progress records appended since byte ``offset``, the new offset). A file cut
-        shorter by a resume is read again from its start."""
+        shorter by a resume is read again from its start; a line that is no progress record
+        (not JSON, not UTF-8, or without a whole-number ``generation``) is skipped, so one
+        damaged line does not end an event stream."""
         try:
             with open(self.folder / "progress.jsonl", "rb") as fh:
                 if os.fstat(fh.fileno()).st_size < offset:
@@ -333,7 +352,7 @@ class Run:
         except FileNotFoundError:
             return [], offset
         end = data.rfind(b"\n") + 1
-        return [json.loads(line) for line in data[:end].splitlines()], offset + end
+        return [p for p in map(_progress_record, data[:end].splitlines()) if p is not None], offset + end
 
     def cut_progress(self, generation):
         """Drop the progress lines after ``generation`` (those of generations a resume redoes)."""
@@ -352,6 +371,15 @@ class Run:
     def status(self):
         """The :class:`RunStatus` of the manifest."""
         return RunStatus(self.manifest()["status"])
+
+
+def _progress_record(line):
+    """A line of progress.jsonl as its record, or None when it is none."""
+    try:
+        p = json.loads(line)
+    except (ValueError, RecursionError):  # not JSON, not UTF-8, nested too deep
+        return None
+    return p if isinstance(p, dict) and type(p.get("generation")) is int else None
 
 
 def csv_text(df, header=True):

@@ -2,9 +2,9 @@
 
 It owns the checks that do not depend on what a request asks: the Host (a tokenless
 service answers loopback names only, against DNS rebinding), the bearer token of
-``/api`` (when the service has one), the Origin of POSTs (no cross-site requests from
-other pages) and the size of request bodies. Its refusals are JSON
-``{"error": ..., "detail": ...}``, as every other error of the API.
+``/api`` (when the service has one), the Origin of POSTs and of report GETs (which write
+the report; no cross-site requests from other pages) and the size of request bodies. Its
+refusals are JSON ``{"error": ..., "detail": ...}``, as every other error of the API.
 """
 
 from __future__ import annotations
@@ -12,10 +12,18 @@ from __future__ import annotations
 import hmac
 import ipaddress
 import json
+import re
 
 from .schemas import MAX_BODY_BYTES
 
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "[::1]")
+
+# A Host header: a name (no colon, no brackets) or a bracketed IPv6 address, then
+# optionally ":<digits>". Anything else (``localhost:evil.com``) names no known host.
+HOST = re.compile(r"(\[[0-9A-Fa-f:.]+\]|[^:\[\]]+)(?::[0-9]+)?")
+
+# GETs with side effects (drawing a report writes it): refused from other sites' pages.
+SIDE_EFFECT_GETS = re.compile(r"/api/runs/[^/]+/report/?")
 
 
 def is_loopback(host):
@@ -61,7 +69,7 @@ class Guard:
         try:
             self._check_host(host)
             if scope["path"].startswith("/api"):
-                self._check_api(scope["method"], headers, host)
+                self._check_api(scope["method"], headers, host, scope["path"])
                 if headers.get(b"content-length") is None and scope["method"] == "POST":
                     receive = await _read_chunked(receive)  # chunked: read it, up to the limit
                     if receive is None:  # the client went away
@@ -71,21 +79,27 @@ class Guard:
         await self.app(scope, receive, send)
 
     def _check_host(self, host):
-        name = host.split("]")[0] + "]" if host.startswith("[") else host.rsplit(":", 1)[0]
-        if self.hosts is not None and name not in self.hosts:
+        if self.hosts is None:
+            return
+        match = HOST.fullmatch(host)
+        if match is None or match.group(1) not in self.hosts:
             raise Refusal(400, "unknown host", f"Host {host!r}: this service answers {', '.join(self.hosts)} "
                                                f"only (start it with --token to serve other names)")
 
-    def _check_api(self, method, headers, host):
+    def _check_api(self, method, headers, host, path=""):
         if self.token is not None:
             given = headers.get(b"authorization", b"").decode("latin-1")
             if not hmac.compare_digest(given.encode(), f"Bearer {self.token}".encode()):
                 raise Refusal(401, "unauthorized", "this service needs the header 'Authorization: Bearer <token>'",
                               [(b"www-authenticate", b"Bearer")])
         origin = headers.get(b"origin")
-        if method == "POST" and origin is not None and origin.decode("latin-1").split("://", 1)[-1] != host:
+        side_effects = method == "POST" or (method in ("GET", "HEAD") and SIDE_EFFECT_GETS.fullmatch(path))
+        if side_effects and origin is not None and origin.decode("latin-1").split("://", 1)[-1] != host:
             raise Refusal(403, "cross-site request", f"Origin {origin.decode('latin-1')!r} is not this service "
                                                      f"({host})")
+        if method != "POST" and side_effects and headers.get(b"sec-fetch-site", b"").lower() == b"cross-site":
+            raise Refusal(403, "cross-site request", f"Sec-Fetch-Site: cross-site (a page of another site); "
+                                                     f"this service draws reports for its own page only")
         length = headers.get(b"content-length")
         if length is not None and length.isdigit() and int(length) > MAX_BODY_BYTES:
             raise Refusal(413, "request too large",

@@ -71,8 +71,9 @@ def at_operating_point(spec, req):
 
 def sweep_conditions(req):
     """``{speed, eccentricity, track_class}`` values of a sweep request (each a list or
-    None), after checking its design rule and the number of conditions."""
-    from ..studies import parse_values
+    None), after checking its design rule, the values (finite, none twice, whole track
+    classes: as ``moo sweep``) and the number of conditions."""
+    from ..studies import parse_values, swept_values
 
     try:
         check_rule(req.design)
@@ -80,13 +81,12 @@ def sweep_conditions(req):
         raise unprocessable("design", str(exc)) from None
     values = {}
     for field in SWEPT:
-        v = getattr(req, field)
+        v, name = getattr(req, field), field.replace("_", "-")
         try:
-            values[field] = parse_values(v, field.replace("_", "-")) if isinstance(v, str) else v
+            values[field] = None if v is None else swept_values(parse_values(v, name) if isinstance(v, str) else v,
+                                                                name)
         except ValueError as exc:
             raise unprocessable(field, str(exc)) from None
-    if values["track_class"] is not None:
-        values["track_class"] = [int(c) for c in values["track_class"]]
     count = math.prod(len(v) for v in values.values() if v)
     if count > MAX_CONDITIONS:
         raise unprocessable("speed", f"{count} conditions (speed × eccentricity × track class); "

@@ -43,8 +43,8 @@ class Service:
             raise ApiError(400, "invalid run id", str(exc)) from None
         try:
             return self.store.open(run_id)
-        except RunError as exc:
-            raise ApiError(404, "unknown run", str(exc)) from None
+        except RunError:  # its text names the store's folder: not for clients
+            raise ApiError(404, "unknown run", f"unknown run {run_id!r}") from None
 
     def queued(self, submit):
         """Answer a submission: 202 with a new job, 200 with the one its idempotency key names."""

@@ -76,3 +76,58 @@ def test_a_checkpoint_of_another_version_is_a_clear_error(tmp_path):
     (run.folder / "checkpoint.pkl").write_bytes(b"cmoo.runs\n_State\n.")
     with pytest.raises(RunError, match="written by another version of railmoo"):
         resume_run(run.id, root=tmp_path)
+
+
+def _interrupted_run(tmp_path, gen=3):
+    """A run stopped at its first generation boundary (status interrupted, checkpoint kept)."""
+    done = []
+    run = start_run(NSGA, {"pop": 8, "gen": gen, "seed": 1}, root=tmp_path, on_progress=done.append,
+                    should_stop=lambda: len(done) >= 1)
+    assert run.manifest()["status"] == "interrupted" and run.manifest()["progress"]["generation"] == 1
+    return run
+
+
+def test_a_log_shorter_than_its_checkpoint_is_refused_not_padded(tmp_path):
+    """Issue 10, item 5: a truncated evaluations.csv used to be padded with NUL bytes."""
+    run = _interrupted_run(tmp_path)
+    log = run.folder / "evaluations.csv"
+    data = log.read_bytes()
+    log.write_bytes(data[:len(data) // 2])
+    with pytest.raises(RunError, match="shorter than the .* bytes its checkpoint records"):
+        resume_run(run.id, root=tmp_path)
+    assert log.read_bytes() == data[:len(data) // 2]  # untouched: no NUL padding
+    m = run.manifest()
+    assert m["status"] == "failed" and "shorter than" in m["error"]
+
+
+@pytest.mark.parametrize("damage", [b"", b"\x80\x05garbage", b"not a pickle at all"])
+def test_a_corrupt_checkpoint_is_refused_and_the_run_marked_failed(tmp_path, damage):
+    """Issue 10, item 9: a corrupt checkpoint gave a raw UnpicklingError/EOFError."""
+    run = _interrupted_run(tmp_path)
+    (run.folder / "checkpoint.pkl").write_bytes(damage)
+    with pytest.raises(RunError, match="checkpoint.pkl is corrupt"):
+        resume_run(run.id, root=tmp_path)
+    assert run.manifest()["status"] == "failed"
+
+
+def test_a_changed_problem_is_refused(tmp_path):
+    """Issue 10, item 9: a changed problem.toml resumed the old pickled problem."""
+    run = _interrupted_run(tmp_path)
+    path = run.folder / "problem.toml"
+    path.write_text(path.read_text().replace('"tau_rms_total_max"', '"tau_peak_max"', 1))
+    with pytest.raises(RunError, match="problem.toml changed since the run started"):
+        resume_run(run.id, root=tmp_path)
+    assert run.manifest()["status"] == "failed"
+
+
+def test_other_package_versions_need_force(tmp_path):
+    run = _interrupted_run(tmp_path, gen=2)
+    m = run.manifest()
+    run.update(versions={**m["versions"], "pymoo": "0.0.1"})
+    with pytest.raises(RunError, match=r"pymoo 0\.0\.1 → .*--force"):
+        resume_run(run.id, root=tmp_path)
+    assert run.manifest()["status"] == "failed"
+    # with force it goes on, to the result of the uninterrupted run
+    resume_run(run.id, root=tmp_path, force=True)
+    reference = start_run(NSGA, {"pop": 8, "gen": 2, "seed": 1}, root=tmp_path / "ref")
+    assert_same_result(run.folder, reference.folder)

@@ -591,3 +591,35 @@ def test_an_unexpected_error_is_a_json_500(tmp_path, monkeypatch):
         r = client.get("/api/problems")
     assert r.status_code == 500 and r.json() == {"error": "internal error",
                                                  "detail": "ZeroDivisionError: division by zero"}
+
+
+# ------------------------------------------------------------------ issue 10, item 8
+
+@pytest.mark.parametrize("values, field, message", [
+    ('"speed": [NaN]', "speed", "not a finite number"),
+    ('"speed": [Infinity]', "speed", "not a finite number"),
+    ('"speed": "15:nan:5"', "speed", "not a finite number"),
+    ('"eccentricity": [-Infinity]', "eccentricity", "not a finite number"),
+    ('"eccentricity": "0:inf:1"', "eccentricity", "not a finite number"),
+    ('"track_class": [NaN]', "track_class", "not a finite number"),
+    ('"track_class": [Infinity]', "track_class", "not a finite number"),
+    ('"track_class": "nan"', "track_class", "not a finite number"),
+    ('"track_class": [4.9]', "track_class", "4.9 is not an integer"),
+    ('"track_class": "4.5,5"', "track_class", "4.5 is not an integer"),
+    ('"speed": [20, 20.0]', "speed", "20 is given twice"),
+])
+def test_sweep_values_must_be_finite_distinct_and_classes_whole(service, values, field, message):
+    client, _ = service
+    body = f'{{"problem": "{NSGA}", "pop": 8, "gen": 1, {values}}}'  # raw text: NaN/Infinity as sent
+    r = client.post("/api/sweeps", content=body, headers={"content-type": "application/json"})
+    assert r.status_code == 422 and errors(r) == [field], r.text
+    assert message in r.json()["detail"][0]["message"], r.text
+    assert client.get("/api/runs").json() == []  # nothing queued
+
+
+def test_sweep_track_classes_given_as_whole_floats_are_accepted(service):
+    client, _ = service
+    r = client.post("/api/sweeps", json={"problem": NSGA, "track_class": [4.0, 5], "pop": 8, "gen": 1,
+                                         "name": "cls"})
+    assert r.status_code == 202, r.text
+    assert client.get("/api/runs/cls").json()["conditions"] == [[20.0, 2.0, 4], [20.0, 2.0, 5]]
