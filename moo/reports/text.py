@@ -125,7 +125,7 @@ def _design_line(spec, row):
 
 def run_summary(run, rows=20):
     """``moo show``: manifest summary, front table with units, best per objective, knee."""
-    m = run.manifest()
+    m = run.view()
     spec = run.spec()
     out = _run_header(m)
     front = run.front()

@@ -26,7 +26,7 @@ from ..parallel import SerialBackend, make_backend
 from ..problem import SuspensionProblem
 from ..spec import AlgorithmSettings
 from .queue import enqueue
-from .store import (RunError, RunStatus, RunStore, process_alive, progress_record, remove_temporaries,
+from .store import (RunError, RunStatus, RunStore, progress_record, remove_temporaries,
                     versions_differ)
 
 
@@ -184,8 +184,8 @@ def resume_run(run_id, workers=None, dask=None, root=None, on_progress=None, sho
     m = run.manifest()
     if m["status"] == RunStatus.COMPLETED:
         raise RunError(f"run {run_id!r} is {m['status']}; there is nothing to resume")
-    if m["status"] == RunStatus.RUNNING and process_alive(m.get("pid")) and m.get("pid") != os.getpid():
-        raise RunError(f"run {run_id!r} is still running (pid {m['pid']})")
+    if m["status"] == RunStatus.RUNNING and run.executing():
+        raise RunError(f"run {run_id!r} is still running (pid {m.get('pid')})")
     backend = make_backend(workers, dask)
     try:
         with run.locked():

@@ -34,6 +34,7 @@ import os
 import pickle
 import re
 import shutil
+import time
 from dataclasses import asdict
 from pathlib import Path
 
@@ -236,29 +237,62 @@ class Run:
 
     @contextlib.contextmanager
     def locked(self):
-        """Hold ``.lock`` (created exclusively, holding our pid) while the run executes,
-        so two ``moo resume`` of one run cannot interleave; a stale lock is taken over."""
+        """Hold a kernel lock (``flock``) on ``.lock`` while the run executes, so two
+        executions of one run cannot interleave. The kernel frees it when its holder dies,
+        however it dies, so a lock is never stale and a reused pid means nothing; the pid
+        written in the file is for messages only. Raises RunLocked when another process
+        holds it."""
+        import fcntl
+
         path = self.folder / ".lock"
-        for _ in range(2):
-            try:
-                fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-                break
-            except FileExistsError:
-                try:
-                    pid = int(path.read_text() or 0)
-                except (OSError, ValueError):
-                    pid = 0
-                if process_alive(pid) and pid != os.getpid():
-                    raise RunLocked(f"run {self.id!r} is being executed by process {pid}") from None
-                path.unlink(missing_ok=True)
-        else:
-            raise RunError(f"run {self.id!r}: cannot take its lock {path}")
-        with os.fdopen(fd, "w") as fh:
-            fh.write(str(os.getpid()))
+        while True:
+            fh = open(path, "a+")
+            if not _flock_within(fh, LOCK_PATIENCE):
+                fh.seek(0)
+                holder = fh.read().strip() or "?"
+                fh.close()
+                raise RunLocked(f"run {self.id!r} is being executed by process {holder}")
+            try:  # the file we locked may have been unlinked by the holder before us: lock anew
+                if os.fstat(fh.fileno()).st_ino == os.stat(path).st_ino:
+                    break
+            except FileNotFoundError:
+                pass
+            fh.close()
         try:
+            fh.seek(0)
+            fh.truncate()
+            fh.write(str(os.getpid()))
+            fh.flush()
             yield self
         finally:
-            path.unlink(missing_ok=True)
+            path.unlink(missing_ok=True)  # while still locked: the next holder makes a new file
+            fh.close()
+
+    def executing(self):
+        """Whether a process holds the run's lock (executes it) now."""
+        import fcntl
+
+        try:
+            fh = open(self.folder / ".lock")
+        except FileNotFoundError:
+            return False
+        with fh:  # a shared probe, held for an instant (locked() waits out such probes)
+            try:
+                fcntl.flock(fh, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return True
+            return False
+
+    def view(self):
+        """The manifest as users see it: a run marked running that no process executes
+        (its ``moo run`` was killed, SIGKILL included) is shown ``interrupted``. Service
+        jobs are left to the queue, which re-queues them."""
+        m = self.manifest()
+        if m.get("kind", "run") == "run" and m.get("status") == RunStatus.RUNNING and "job" not in m \
+                and not self.executing():
+            m = {**m, "status": RunStatus.INTERRUPTED.value,
+                 "error": m.get("error") or "its process stopped without saying so (killed?)"}
+        return m
 
     @contextlib.contextmanager
     def marking_failures(self):
@@ -443,7 +477,7 @@ class RunStore:
         for folder in sorted(self.root.iterdir()):
             if folder.is_dir() and not folder.name.startswith(".") and (folder / "run.json").exists():
                 try:
-                    out.append(Run(folder).manifest())
+                    out.append(Run(folder).view())
                 except (RunError, json.JSONDecodeError):
                     continue
         return out
@@ -521,6 +555,24 @@ def flock(path, wait=True):
     with open(path, "a") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
         yield
+
+
+LOCK_PATIENCE = 1.0  # s a run's lock is tried for: longer than any probe of executing() holds it
+
+
+def _flock_within(fh, seconds):
+    """Take an exclusive flock on ``fh``, trying for up to ``seconds``; whether it was taken."""
+    import fcntl
+
+    deadline = time.monotonic() + seconds
+    while True:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return True
+        except BlockingIOError:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.02)
 
 
 def process_alive(pid):

@@ -128,7 +128,7 @@ def list_runs(service: ServiceDep, kind: str | None = Query(None, pattern="^(run
 # read, no thread hop) and serialized with json.dumps directly.
 @router.get("/api/runs/{run_id}", summary="manifest and progress of a run")
 async def get_run(run_id: str, service: ServiceDep):
-    return views.json_response(views.status_json(service.open_run(run_id).manifest()))
+    return views.json_response(views.status_json(service.open_run(run_id).view()))
 
 
 @router.get("/api/runs/{run_id}/front", summary="the feasible non-dominated designs (SI units)",

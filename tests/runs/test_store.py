@@ -40,16 +40,40 @@ def test_write_atomic_leaves_no_temporary_files(tmp_path):
     assert json.loads(target.read_text()) == {"three": 3}  # the old content survives a failed write
 
 
-def test_a_run_being_executed_is_locked(tmp_path):
-    from moo.runs import RunStore
+def _holding_the_lock(folder):
+    """A child process holding the run's lock as an executing run does (a kernel flock)."""
+    code = ("import fcntl, sys, time; fh = open(sys.argv[1], 'a+'); fcntl.flock(fh, fcntl.LOCK_EX); "
+            "fh.write('424242'); fh.flush(); print('locked', flush=True); time.sleep(60)")
+    child = subprocess.Popen([sys.executable, "-c", code, str(folder / ".lock")], stdout=subprocess.PIPE, text=True)
+    assert child.stdout.readline().strip() == "locked"
+    return child
 
-    run = start_run(NSGA, {"pop": 8, "gen": 2, "seed": 1}, root=tmp_path)
-    with run.locked():
-        (run.folder / ".lock").write_text("1")  # pid 1 is alive: another executor
-        with pytest.raises(RunError, match="being executed by process 1"):
+
+def test_a_run_being_executed_is_locked_and_a_killed_one_is_not(tmp_path):
+    """Issue 10, item 4: the lock is the kernel's, so it dies with its holder; a killed
+    `moo run` is shown interrupted (item 13), and resumes."""
+    done = []
+    run = start_run(NSGA, {"pop": 8, "gen": 3, "seed": 1}, root=tmp_path, on_progress=done.append,
+                    should_stop=lambda: len(done) >= 1)
+    run.update(status="running", pid=1)  # as a killed run leaves it; pid 1 lives (a reused pid)
+    child = _holding_the_lock(run.folder)
+    try:
+        assert run.executing()
+        assert RunStore(tmp_path).list()[0]["status"] == "running"
+        with pytest.raises(RunError, match="still running"):
+            resume_run(run.id, root=tmp_path)
+        with pytest.raises(RunError, match="being executed by process 424242"):
             with RunStore(tmp_path).open(run.id).locked():
                 pass
-    assert not (run.folder / ".lock").exists()
+    finally:
+        child.kill()  # SIGKILL: the kernel frees the lock
+        child.wait()
+    assert not run.executing()
+    listed = RunStore(tmp_path).list()[0]
+    assert listed["status"] == "interrupted" and "killed" in listed["error"]
+    assert run.manifest()["status"] == "running"  # shown, not rewritten
+    resume_run(run.id, root=tmp_path)
+    assert run.manifest()["status"] == "completed" and not (run.folder / ".lock").exists()
 
 
 def test_statuses_and_the_manifest(tmp_path):
