@@ -258,8 +258,9 @@ def time_histories(spec, design, sigmas=(0.5, 1.0, 1.5), duration=10.0, dt=1e-3,
     dict
         ``t`` (N,) s; ``point`` the car-body point of largest a_w and ``spring`` the most
         stressed spring of the scaled stage (both of the σ = 1 design); ``variable``;
-        per σ: ``acc`` (N,) m/s², ``tau`` (N,) Pa = s·|F_static/n + k₁·δ(t)|, ``design``,
-        ``row`` (the spectral metrics of that design).
+        per σ: ``acc`` (N,) m/s² and its RMS ``acc_rms``, ``tau`` (N,) Pa =
+        s·|F_static/n + k₁·δ(t)| and its maximum ``tau_max``, ``design``, ``row`` (the
+        spectral metrics of that design).
     """
     from .dynamics.timedomain import track_inputs
 
@@ -316,7 +317,7 @@ def _history(spec, x, r, dt, point, spring, stage):
         t, delta, acc = simulate_histories(asm.M, asm.C[0], asm.K[0], asm.inputs, r, dt, rows_d,
                                            asm.point_rows[[list(spec.vehicle.points).index(point)]])
     except ValueError as exc:  # unstable: no steady state to show
-        return {"acc": None, "tau": None, "error": str(exc)}, None
+        return {"acc": None, "acc_rms": None, "tau": None, "tau_max": None, "error": str(exc)}, None
     tau = None
     if spring is not None:
         force, _ = static_state(asm)
@@ -324,7 +325,8 @@ def _history(spec, x, r, dt, point, spring, stage):
         sf = float(shear_stress_per_force(v["d"][0], v["D"][0], spec.analysis.stress_factor))
         tau = sf * np.abs(force[0, spring] / spec.vehicle.stage(stage).springs
                           + float(v["spring_rate"][0]) * delta[0])
-    return {"acc": acc[0], "tau": tau, "error": None}, t
+    return {"acc": acc[0], "acc_rms": float(np.sqrt(np.mean(acc[0] ** 2))), "tau": tau,
+            "tau_max": None if tau is None else float(tau.max()), "error": None}, t
 
 
 # ---------------------------------------------------------------- the design-space map

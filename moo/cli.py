@@ -217,7 +217,7 @@ def cmd_sweep(args):
 
 
 def _print_sweep(run):
-    from .units import display_unit, shown
+    from .units import column, shown
 
     table = run.table("sweep.csv")
     spec_vars = [c for c in run.manifest().get("var_names", []) if c in table.columns]
@@ -226,7 +226,7 @@ def _print_sweep(run):
     names = {"speed": "speed [m/s]", "eccentricity": "e [m]", "track_class": "class"}
     for metric in ("aw_max", "tau_peak_max"):
         out[metric] = shown(metric, out[metric])
-        names[metric] = f"{metric} [{display_unit(metric)[0]}]"
+        names[metric] = column(metric)
     print(out.rename(columns=names).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     m = run.manifest()
     print(f"sweep {run.id} {m['status']}: {m.get('feasible_conditions', 0)}/{len(table)} conditions "

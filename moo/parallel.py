@@ -18,9 +18,9 @@ from .evaluation import Evaluated, evaluate_arrays
 SINGLE_THREAD_BLAS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
-def single_thread_env(env=None):
-    """``env`` (default: this process's environment) with BLAS pinned to one thread."""
-    return {**(os.environ if env is None else env), **SINGLE_THREAD_BLAS}
+def single_thread_env():
+    """This process's environment with BLAS pinned to one thread (for child processes)."""
+    return {**os.environ, **SINGLE_THREAD_BLAS}
 
 
 class BackendError(RuntimeError):

@@ -32,6 +32,24 @@ def format_value(metric, value, digits=4):
     return text if unit == "-" else f"{text} {unit}"
 
 
+def column(metric, words=None):
+    """A table column header with the display unit: 'tau_peak_max [MPa]'."""
+    return f"{words or metric} [{display_unit(metric)[0]}]"
+
+
+def box_words(ideal, reference, generation):
+    """The hypervolume box in words, values in display units: 'the box from (0 m/s², 0 MPa)
+    to (0.9376 m/s², 463.3 MPa), fixed at generation 1'.
+
+    ``ideal`` and ``reference`` map each objective to its value (SI, its own sign);
+    ``generation`` is where the reference point was fixed, 0 when the problem gives it."""
+    def point(values):
+        return "(" + ", ".join(format_value(o, v) for o, v in values.items()) + ")"
+
+    when = f"fixed at generation {generation}" if generation else "fixed by the problem file"
+    return f"the box from {point(ideal)} to {point(reference)}, {when}"
+
+
 def unit_text(unit):
     """A design-variable unit as printed: 'N s/m' → 'N·s/m'; '' → '-'."""
     return unit.strip().replace("*", "·").replace(" ", "·") if unit and unit.strip() else "-"

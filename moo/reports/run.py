@@ -18,7 +18,9 @@ from .. import analysis
 from ..analysis import COMFORT_BANDS, comfort_band, feasible_mask, finite_mask, stress_limit
 from .page import (algorithm_text, comfort_html, constraint_text, design_text, new_figure, objectives_text,
                    operating_text, problem_text)
-from .units import display_unit, format_value, metric_label, shown, unit_text, variable_label, variable_words
+from ..decision import REFERENCE_STRETCH
+from .units import (box_words, column, display_unit, format_value, metric_label, shown, unit_text,
+                    variable_label, variable_words)
 
 INFEASIBLE_GREY = "#c8c8c8"
 CHOSEN = dict(marker="*", s=260, color="#d62728", edgecolor="black", linewidths=0.8, zorder=10)
@@ -263,7 +265,7 @@ def _table_tradeoff(page, spec, front, row, objectives):
     for v in spec.variables:
         out[f"{v.name} [{unit_text(v.unit)}]"] = front[v.name].to_numpy(float)[rows]
     for metric in dict.fromkeys([*objectives, *(c.metric for c in spec.constraints)]):
-        out[f"{metric} [{display_unit(metric)[0]}]"] = shown(metric, front[metric].to_numpy(float)[rows])
+        out[column(metric)] = shown(metric, front[metric].to_numpy(float)[rows])
     if "aw_max" in front:
         out["ISO 2631 comfort (aw_max)"] = [comfort_band(a) for a in front["aw_max"].to_numpy(float)[rows]]
     out["chosen"] = ["yes" if i == chosen else "" for i in rows]
@@ -380,13 +382,10 @@ def box_text(conv):
     if conv.reference is None:
         return ("0 throughout: no generation had enough feasible designs to fix the reference point "
                 "of the hypervolume box")
-    ideal = ", ".join(format_value(o, v) for o, v in conv.ideal.items())
-    ref = ", ".join(f"{o} {format_value(o, v)}" for o, v in conv.reference.items())
-    where = ("given by the problem" if conv.fixed_at == 0 else
-             f"fixed at generation {conv.fixed_at} as the ideal + 1.1 × (nadir − ideal) of the feasible "
-             f"non-dominated set")
-    return (f"the share of the box from the ideal point ({ideal}) to the reference point ({ref}; {where}) "
-            f"that the feasible non-dominated set of everything evaluated so far dominates")
+    how = "" if conv.fixed_at == 0 else (f" as ideal + {REFERENCE_STRETCH:g} × (nadir − ideal) of the feasible "
+                                         f"non-dominated set")
+    return (f"the share of {box_words(conv.ideal, conv.reference, conv.fixed_at)}{how}, that the feasible "
+            f"non-dominated set of everything evaluated so far dominates")
 
 
 def _convergence_left(ax, conv):
@@ -486,7 +485,8 @@ def _stress_trace(ax, h, case, col, lab, limit):
     static = float(shown(metric, case["row"][f"tau_static@{spring}"]))
     unit = display_unit(metric)[0]
     ax.plot(h["t"], tau, color=col, lw=0.6, rasterized=True,
-            label=f"{lab}: simulated max {tau.max():.4g} {unit} (spectral τ_peak {spectral:.4g} {unit})")
+            label=f"{lab}: simulated max {float(shown(metric, case['tau_max'])):.4g} {unit} "
+                  f"(spectral τ_peak {spectral:.4g} {unit})")
     ax.axhline(static, color="#555", lw=0.8, ls=":", label=f"static stress {static:.4g} {unit}")
     lo, hi = tau.min(), tau.max()
     span = hi - lo
@@ -506,10 +506,9 @@ def _stress_trace(ax, h, case, col, lab, limit):
 
 
 def _acceleration_trace(ax, h, case, col, lab, amax):
-    rms = float(np.sqrt(np.mean(case["acc"] ** 2)))
     spectral_a = float(case["row"]["a_rms@" + h["point"]])
     ax.plot(h["t"], case["acc"], color=col, lw=0.6, rasterized=True,
-            label=f"{lab}: simulated RMS {rms:.3g} m/s² (spectral a_rms {spectral_a:.3g} m/s²)")
+            label=f"{lab}: simulated RMS {case['acc_rms']:.3g} m/s² (spectral a_rms {spectral_a:.3g} m/s²)")
     ax.set_ylim(-1.1 * amax, 1.75 * amax)  # headroom for the legend
     ax.set_ylabel(f"acceleration at\n{h['point']} [m/s²]")
     ax.legend(fontsize=7, loc="upper left", framealpha=0.9)

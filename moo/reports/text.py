@@ -10,7 +10,7 @@ import numpy as np
 
 from ..analysis import comfort_band, metric_names, metric_unit
 from ..decision import choose, knee_reason, objective_signs
-from ..units import display_unit, format_value, shown
+from ..units import box_words, column, display_unit, format_value, shown
 
 
 def finite_json(obj):
@@ -108,15 +108,12 @@ def manifest_hypervolume(m):
     return hypervolume_text(m.get("progress", {}).get("hypervolume", 0.0))
 
 
-def box_words(objectives, maximize, box):
-    """'the box from (0 m/s², 0 MPa) to (0.9376 m/s², 463.3 MPa), fixed at generation 1'."""
-    def point(values):
-        natural = objective_signs(objectives, maximize) * np.asarray(values, dtype=float)
-        return "(" + ", ".join(format_value(o, v) for o, v in zip(objectives, natural)) + ")"
-
-    when = (f"fixed at generation {box['generation']}" if box.get("generation")
-            else "fixed by the problem file")
-    return f"the box from {point(box['ideal'])} to {point(box['reference'])}, {when}"
+def manifest_box_words(m):
+    """The hypervolume box of a run's manifest in words (see :func:`moo.units.box_words`)."""
+    objectives, box = m["objectives"], m["hypervolume_box"]
+    signs = objective_signs(objectives, m.get("maximize", ()))
+    return box_words(*(dict(zip(objectives, signs * np.asarray(box[k], dtype=float)))
+                       for k in ("ideal", "reference")), box.get("generation"))
 
 
 def _design_line(spec, row):
@@ -159,8 +156,7 @@ def _run_header(m):
            f"progress  generation {p['generation']}, {p['evaluations']} evaluations, {p['feasible']} feasible, "
            f"hypervolume {manifest_hypervolume(m)}, {p['elapsed']:.1f} s"]
     if m.get("hypervolume_box"):
-        box = box_words(m["objectives"], m.get("maximize", ()), m["hypervolume_box"])
-        out.append(f"          (the share of {box})")
+        out.append(f"          (the share of {manifest_box_words(m)})")
     if m.get("error"):
         out.append(f"error     {m['error']}")
     return out
@@ -202,7 +198,7 @@ def deviation_tables(study):
     design = ", ".join(f"{k} = {v:.4g}" for k, v in m["design"].items())
     out = [f"deviation study {m['id']} of run {m['run']} ({m['design_rule']} design: {design})"]
     cols = ("aw_max", "tau_rms_total_max", "tau_peak_max")
-    heads = [f"{c} [{display_unit(c)[0]}]" for c in cols]
+    heads = [column(c) for c in cols]
     for param, g in t.groupby("parameter", sort=False):
         out += ["", f"{param}: value × σ, other parameters held",
                 f"  {'σ':>5s} {'value':>11s} {heads[0]:>14s} {heads[1]:>24s} {heads[2]:>19s}  feasible"]

@@ -7,9 +7,9 @@ table in :mod:`moo.units` (re-exported here for the drawing modules).
 
 from __future__ import annotations
 
-from ..units import DISPLAY, display_unit, format_value, shown, unit_text
+from ..units import box_words, column, display_unit, format_value, shown, unit_text
 
-__all__ = ["DISPLAY", "LONG", "OPERATING", "PARAMETER_WORDS", "SHORT", "column", "display_unit", "format_value",
+__all__ = ["LONG", "box_words", "OPERATING", "PARAMETER_WORDS", "SHORT", "column", "display_unit", "format_value",
            "metric_label", "parameter_info", "shown", "unit_text", "variable_label", "variable_words"]
 
 SHORT = {"aw_max": r"$a_{w,\max}$", "aw_ks": r"$a_{w,KS}$",
@@ -33,11 +33,6 @@ def metric_label(metric, long=True):
     name = SHORT.get(metric, metric)
     text = f"{name}, {LONG[metric]}" if long and metric in LONG else name
     return f"{text} [{unit}]"
-
-
-def column(metric, words=None):
-    """A table column header with the display unit: 'tau_peak_max [MPa]'."""
-    return f"{words or metric} [{display_unit(metric)[0]}]"
 
 
 def variable_words(var):
