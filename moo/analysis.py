@@ -26,7 +26,7 @@ from .dynamics.comfort import COMFORT_BANDS, WEIGHTINGS, comfort_band
 from .dynamics.metrics import metric_names, metric_unit
 from .evaluation import as_spec, evaluate, evaluate_arrays
 
-__all__ = ["COMFORT_BANDS", "Convergence", "DesignMap", "DeviationCurve", "Spectra", "SweepLayout",
+__all__ = ["COMFORT_BANDS", "baseline", "Convergence", "DesignMap", "DeviationCurve", "Spectra", "SweepLayout",
            "acceleration_psd", "chosen_design", "comfort_band", "convergence", "deviation_curves",
            "design_map", "feasible_mask", "finite_mask", "map_variables", "margin_columns", "metric_names",
            "metric_unit", "nominal_rows", "source_spec", "spectra", "speed_series", "stress_limit",
@@ -233,15 +233,20 @@ class Spectra:
     evaluated: pd.DataFrame
 
 
+def baseline(spec):
+    """The design reports compare with, and its name: the problem's ``[baseline]`` design,
+    else the midpoint of the bounds."""
+    return spec.default_design(), "baseline design" if spec.baseline else "mid-bounds design"
+
+
 def spectra(spec, design, lines=900):
     """The chosen design's weighted spectra against the problem's baseline (or mid-bounds) design."""
     lo, hi = spec.analysis.band
     f = np.geomspace(lo, hi, lines)
-    base = spec.default_design()
+    base, name = baseline(spec)
     ev = evaluate(spec, np.array([design_vector(spec, design), design_vector(spec, base)]))
     return Spectra(f, acceleration_psd(spec, design, f, weighting="wk"),
-                   acceleration_psd(spec, base, f, weighting="wk"), base,
-                   "baseline design" if spec.baseline else "mid-bounds design", ev)
+                   acceleration_psd(spec, base, f, weighting="wk"), base, name, ev)
 
 
 # ---------------------------------------------------------------- time histories

@@ -231,9 +231,9 @@ def _fig_parallel(page, spec, front, row, objectives):
     if row is not None:
         ax.plot(xs, [_bound_position(v, [float(row[v.name])])[0] for v in spec.variables], color="black", lw=3,
                 ls="-", marker="*", ms=14, mfc="#d62728", label="chosen design", zorder=5)
-    base = spec.default_design()
+    base, base_name = analysis.baseline(spec)
     ax.plot(xs, [_bound_position(v, [base[v.name]])[0] for v in spec.variables], color="#555", lw=1.6, ls="--",
-            marker="s", ms=5, label="baseline design" if spec.baseline else "mid-bounds design", zorder=4)
+            marker="s", ms=5, label=base_name, zorder=4)
     _parallel_axes(ax, spec)
     fig.colorbar(cm.ScalarMappable(norm=cnorm, cmap=cmap), ax=ax,
                  label=metric_label(colour_by, long=False) + " of the front design")
